@@ -1,0 +1,20 @@
+# DexGrasp: the two commands of the README, and the bootstrap they both stand on.
+SHELL := /bin/bash
+ENV := source scripts/env.sh
+PYTEST_ARGS ?=
+
+.PHONY: bootstrap test run clean
+
+bootstrap:
+	bash scripts/bootstrap.sh
+
+# Everything a fresh machine needs, then the whole test suite (unit, process-level over DDS, lint).
+test: bootstrap
+	$(ENV) && python -m pytest $(PYTEST_ARGS)
+
+# The main job: render the five hands with their labelled point clouds (out/hands.png).
+run: bootstrap
+	$(ENV) && mkdir -p out && render_hands --out out/hands.png
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,1 @@
+"""Hand models, kinematics, objects and message conversions shared by all DexGrasp nodes."""

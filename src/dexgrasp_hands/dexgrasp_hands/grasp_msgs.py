@@ -1,0 +1,112 @@
+"""dexgrasp_msgs/GraspArray <-> GraspSet, shared by every node so that all speak the same convention.
+
+Pose: ``Grasp.pose`` is the hand base link in ``header.frame_id``; ``posture`` names the hand's own URDF
+joints (any order on input; HandModel order on output). Quality fields travel in ``GraspSet.extras``:
+``physics_checked``, ``valid``, ``displacement_m`` (N, 6), ``penetration_m``, ``failure_reason``,
+``affordance_distance_m``, ``contact_points``, ``score``.
+"""
+import numpy as np
+from dexgrasp_msgs.msg import Grasp, GraspArray
+from geometry_msgs.msg import Pose
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from .grasp_set import GraspSet
+from .hand_specs import hand_spec
+
+TEST_DIRECTIONS = ('+x', '-x', '+y', '-y', '+z', '-z')
+
+
+class GraspMessageError(ValueError):
+    """A GraspArray that cannot be read: mixed hands, unknown or missing joints, bad numbers."""
+
+
+def _pose_msg(rotation: np.ndarray, translation: np.ndarray) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in translation)
+    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
+    return pose
+
+
+def _joint_state(header: Header, names, positions) -> JointState:
+    return JointState(header=header, name=list(names), position=[float(v) for v in positions])
+
+
+def grasp_set_to_msg(grasps: GraspSet, joint_names, header: Header, request_id: str = '',
+                     pregrasp_theta: np.ndarray | None = None) -> GraspArray:
+    """Pack a GraspSet into a GraspArray stamped with ``header``."""
+    spec = hand_spec(grasps.hand)
+    extras = grasps.extras
+    array = GraspArray(header=header, request_id=request_id)
+    for i in range(len(grasps)):
+        grasp = Grasp(id=i, hand_name=spec.name, hand_class=spec.class_id)
+        grasp.pose.header = header
+        grasp.pose.pose = _pose_msg(grasps.rotation[i], grasps.translation[i])
+        grasp.posture = _joint_state(header, joint_names, grasps.theta[i])
+        opened = pregrasp_theta[i] if pregrasp_theta is not None else grasps.theta[i]
+        grasp.pregrasp_posture = _joint_state(header, joint_names, opened)
+        _fill_quality(grasp.quality, extras, i)
+        if 'id' in extras:
+            grasp.id = int(extras['id'][i])
+        array.grasps.append(grasp)
+    return array
+
+
+def _fill_quality(quality, extras: dict, i: int) -> None:
+    if 'physics_checked' in extras:
+        quality.physics_checked = bool(extras['physics_checked'][i])
+        quality.physics_valid = bool(extras['valid'][i])
+        quality.physics_protocol = str(extras.get('physics_protocol', [''] * (i + 1))[i])
+        quality.test_directions = list(TEST_DIRECTIONS)
+        quality.displacement_m = [float(v) for v in extras['displacement_m'][i]]
+        quality.max_penetration_m = float(extras['penetration_m'][i])
+        quality.failure_reason = str(extras.get('failure_reason', [''] * (i + 1))[i])
+    if 'affordance_distance_m' in extras:
+        quality.affordance_checked = True
+        quality.affordance_distance_m = float(extras['affordance_distance_m'][i])
+        quality.contact_points = int(extras['contact_points'][i])
+    if 'score' in extras:
+        quality.score = float(extras['score'][i])
+
+
+def msg_to_grasp_set(array: GraspArray, joint_names) -> GraspSet:
+    """Read a GraspArray of one hand into a GraspSet with joints in ``joint_names`` order."""
+    if not array.grasps:
+        raise GraspMessageError('grasp array is empty')
+    hands = {g.hand_name for g in array.grasps}
+    if len(hands) != 1:
+        raise GraspMessageError(f'grasp array mixes hands {sorted(hands)}; send one hand per request')
+    hand = hand_spec(hands.pop()).name
+    rotations, translations, thetas, ids = [], [], [], []
+    for grasp in array.grasps:
+        thetas.append(_joints_in_order(grasp, joint_names))
+        pose = grasp.pose.pose
+        quaternion = [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w]
+        if not np.isfinite(quaternion).all() or np.linalg.norm(quaternion) < 1e-6:
+            raise GraspMessageError(f'grasp {grasp.id}: orientation {quaternion} is not a rotation')
+        rotations.append(Rotation.from_quat(quaternion).as_matrix())
+        translations.append([pose.position.x, pose.position.y, pose.position.z])
+        ids.append(grasp.id)
+    try:
+        return GraspSet(hand, np.array(rotations), np.array(translations), np.array(thetas),
+                        frame_id=array.header.frame_id, extras={'id': np.array(ids)})
+    except ValueError as error:
+        raise GraspMessageError(str(error)) from error
+
+
+def _joints_in_order(grasp: Grasp, joint_names) -> list:
+    names = list(grasp.posture.name)
+    positions = list(grasp.posture.position)
+    if len(names) != len(positions):
+        raise GraspMessageError(f'grasp {grasp.id}: posture has {len(names)} names and {len(positions)} '
+                                'positions')
+    unknown = sorted(set(names) - set(joint_names))
+    missing = [name for name in joint_names if name not in names]
+    if unknown or missing:
+        raise GraspMessageError(f'grasp {grasp.id} ({grasp.hand_name}): posture joints do not match '
+                                'the hand; '
+                                f'unknown {unknown}, missing {missing}; expected {len(joint_names)} joints')
+    by_name = dict(zip(names, positions))
+    return [by_name[name] for name in joint_names]

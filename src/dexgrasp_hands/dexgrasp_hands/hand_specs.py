@@ -1,0 +1,104 @@
+"""The five MultiDex hands: names, class ids (paper order) and the finger label of every link.
+
+Finger labels (0 = palm/base, then one label per finger), used for the labelled hand point cloud:
+
+=========== ==================================================================================
+hand        labels
+=========== ==================================================================================
+ezgripper   0 palm, 1 finger 1 (``*_1`` links), 2 finger 2 (``*_2`` links)
+barrett     0 palm, 1 finger 1 (``bh_finger_1*``), 2 finger 2 (``bh_finger_2*``), 3 thumb (``bh_finger_3*``)
+robotiq_3f  0 palm, 1 finger A, 2 finger B, 3 finger C (``gripper_finger{A,B,C}_*``)
+allegro     0 base, 1 index (``link_0-3``), 2 middle (``link_4-7``), 3 ring (``link_8-11``),
+            4 thumb (``link_12-15``)
+shadowhand  0 forearm/wrist/palm, 1 first (``ff*``), 2 middle (``mf*``), 3 ring (``rf*``), 4 little (``lf*``),
+            5 thumb (``th*``)
+=========== ==================================================================================
+"""
+from dataclasses import dataclass, field
+import re
+
+VIRTUAL_JOINTS = ('move_x', 'move_y', 'move_z', 'rot_r', 'rot_p', 'rot_y')
+POSE_DIM = 27          # h = (t, theta): 3 + 24, ShadowHand has the most joints
+MAX_FINGER_LABEL = 8
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """Static facts about one hand; the kinematics are read from its URDF by HandModel."""
+
+    name: str
+    class_id: int
+    display_name: str
+    urdf: str                          # relative to the assets folder
+    base_link: str                     # the link after the six virtual joints
+    finger_patterns: tuple             # (regex over link names, label), first match wins; else 0
+    abduction_joints: tuple = ()       # joints that spread fingers; kept as-is in the pre-grasp posture
+    ignored_collision_links: tuple = ()  # links whose collision geometry is not part of the hand
+    finger_names: tuple = field(default=())
+
+    def finger_label(self, link_name: str) -> int:
+        """Return the finger label of ``link_name`` (0 for palm/base links)."""
+        for pattern, label in self.finger_patterns:
+            if re.search(pattern, link_name):
+                return label
+        return 0
+
+
+HAND_SPECS = {
+    'ezgripper': HandSpec(
+        name='ezgripper', class_id=0, display_name='EZGripper', urdf='hands/ezgripper/ezgripper.urdf',
+        base_link='base_link',
+        finger_patterns=((r'finger_L\d_1$', 1), (r'finger_L\d_2$', 2)),
+        # base_link carries a 0.42 m cylinder: the stand of the standalone gripper, not the gripper.
+        ignored_collision_links=('base_link',),
+        finger_names=('palm', 'finger 1', 'finger 2')),
+    'barrett': HandSpec(
+        name='barrett', class_id=1, display_name='Barrett', urdf='hands/barrett/barrett.urdf',
+        base_link='bh_base_link',
+        finger_patterns=((r'bh_finger_1\d', 1), (r'bh_finger_2\d', 2), (r'bh_finger_3\d', 3)),
+        abduction_joints=('bh_j11_joint', 'bh_j21_joint'),
+        finger_names=('palm', 'finger 1', 'finger 2', 'thumb')),
+    'robotiq_3finger': HandSpec(
+        name='robotiq_3finger', class_id=2, display_name='Robotiq-3F',
+        urdf='hands/robotiq_3finger/robotiq_3finger.urdf', base_link='palm_base',
+        finger_patterns=((r'fingerA', 1), (r'fingerB', 2), (r'fingerC', 3)),
+        abduction_joints=('gripper_fingerB_knuckle', 'gripper_fingerC_knuckle'),
+        finger_names=('palm', 'finger A', 'finger B', 'finger C')),
+    'allegro': HandSpec(
+        name='allegro', class_id=3, display_name='Allegro', urdf='hands/allegro/allegro.urdf',
+        base_link='base_link',
+        finger_patterns=((r'^link_[0-3]\.0', 1), (r'^link_[4-7]\.0', 2), (r'^link_(8|9|10|11)\.0', 3),
+                         (r'^link_1[2-5]\.0', 4)),
+        abduction_joints=('joint_0.0', 'joint_4.0', 'joint_8.0'),
+        finger_names=('base', 'index', 'middle', 'ring', 'thumb')),
+    'shadowhand': HandSpec(
+        name='shadowhand', class_id=4, display_name='ShadowHand', urdf='hands/shadowhand/shadowhand.urdf',
+        base_link='forearm',
+        finger_patterns=((r'^ff', 1), (r'^mf', 2), (r'^rf', 3), (r'^lf', 4), (r'^th', 5)),
+        abduction_joints=('FFJ4', 'MFJ4', 'RFJ4', 'LFJ4', 'WRJ1', 'WRJ2'),
+        finger_names=('palm', 'first', 'middle', 'ring', 'little', 'thumb')),
+}
+
+HAND_NAMES = tuple(sorted(HAND_SPECS, key=lambda name: HAND_SPECS[name].class_id))
+
+_ALIASES = {'robotiq': 'robotiq_3finger', 'robotiq-3f': 'robotiq_3finger', 'robotiq_3f': 'robotiq_3finger',
+            'shadow': 'shadowhand', 'shadow_hand': 'shadowhand', 'ez_gripper': 'ezgripper',
+            'barrett_hand': 'barrett', 'barretthand': 'barrett'}
+
+
+class UnknownHand(ValueError):
+    """A hand name or class id that is none of the five hands."""
+
+
+def hand_spec(name_or_class) -> HandSpec:
+    """Return the HandSpec for a name (case-insensitive, a few aliases) or a class id 0-4."""
+    if isinstance(name_or_class, int) and not isinstance(name_or_class, bool):
+        for spec in HAND_SPECS.values():
+            if spec.class_id == name_or_class:
+                return spec
+        raise UnknownHand(f'unknown hand class id {name_or_class}; expected 0-{len(HAND_SPECS) - 1}')
+    key = str(name_or_class).strip().lower()
+    key = _ALIASES.get(key, key)
+    if key not in HAND_SPECS:
+        raise UnknownHand(f'unknown hand {name_or_class!r}; expected one of {", ".join(HAND_NAMES)}')
+    return HAND_SPECS[key]

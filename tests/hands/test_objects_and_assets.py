@@ -1,0 +1,52 @@
+"""Objects by name, cleaning, clouds; the assets folder and its error message."""
+import numpy as np
+import pytest
+
+from mesh_distance import mesh_distance
+
+from dexgrasp_hands import assets
+from dexgrasp_hands.objects import load_object, multidex_split, sample_object_cloud, UnknownObject
+
+
+def test_split_has_48_train_and_10_test_objects():
+    split = multidex_split()
+    assert len(split['train']) == 48 and len(split['test']) == 10
+    assert not set(split['train']) & set(split['test'])
+
+
+@pytest.mark.parametrize('name', ['contactdb+mug', 'contactdb+door_knob', 'ycb+baseball', 'ycb+toy_airplane'])
+def test_objects_load_centred_in_metres(name):
+    model = load_object(name)
+    assert np.allclose(model.mesh.bounds.mean(axis=0), 0, atol=1e-9)
+    assert 0.02 < model.mesh.extents.max() < 0.4
+
+
+def test_ycb_slivers_are_removed_and_multi_part_objects_kept():
+    assert load_object('ycb+pear').removed_components > 0 and load_object('ycb+pear').watertight
+    door_knob = load_object('contactdb+door_knob')
+    assert door_knob.removed_components == 0 and len(door_knob.mesh.faces) > 10000
+
+
+def test_cloud_is_deterministic_and_on_the_surface():
+    mesh = load_object('contactdb+apple').mesh
+    first, second = sample_object_cloud(mesh, 512, seed=3), sample_object_cloud(mesh, 512, seed=3)
+    assert np.array_equal(first.points, second.points)
+    assert first.points.shape == (512, 3)
+    assert mesh_distance(mesh, first.points).max() < 1e-5
+    outward = (first.normals * first.points).sum(axis=1) > 0   # an apple is star-shaped about its centre
+    assert outward.mean() > 0.95
+
+
+def test_unknown_objects_are_named():
+    with pytest.raises(UnknownObject, match='dataset must be'):
+        load_object('shapenet+mug')
+    with pytest.raises(UnknownObject, match='must look like'):
+        load_object('mug')
+    with pytest.raises(UnknownObject, match='missing asset'):
+        load_object('contactdb+teapot')
+
+
+def test_missing_assets_name_the_variable(monkeypatch, tmp_path):
+    monkeypatch.setenv(assets.ASSETS_ENV, str(tmp_path / 'nowhere'))
+    with pytest.raises(assets.AssetsNotFound, match='DEXGRASP_ASSETS'):
+        assets.assets_root()
