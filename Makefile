@@ -14,7 +14,7 @@ test: bootstrap
 
 # The main job: render the five hands with their labelled point clouds (out/hands.png).
 run: bootstrap
-	$(ENV) && mkdir -p out && render_hands --out out/hands.png
+	$(ENV) && mkdir -p out && scripts/ros2run dexgrasp_hands render_hands --out out/hands.png
 
 clean:
 	rm -rf build install log

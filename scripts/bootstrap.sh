@@ -24,7 +24,9 @@ fi
 req_hash="$(sha256sum requirements.txt | cut -c1-16)"
 if [ "$(cat "$venv/.requirements-stamp" 2>/dev/null)" != "$req_hash" ]; then
   log "installing requirements.txt into the venv (a few minutes on a fresh machine)"
-  "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt
+  # This machine's pip config names local wheel folders that may not exist; drop those warnings.
+  "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt \
+    2> >(grep -v 'is ignored: it is neither a file nor a directory' >&2)
   echo "$req_hash" > "$venv/.requirements-stamp"
 fi
 
