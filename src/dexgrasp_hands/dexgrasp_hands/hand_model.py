@@ -13,8 +13,6 @@ Conventions (shared by every DexGrasp package):
   ``R^-1`` (so the hand's rotation is the identity): ``h = (R^T t, theta)``.
 """
 from dataclasses import dataclass
-import logging
-
 import numpy as np
 import pytorch_kinematics as pk
 import torch
@@ -61,8 +59,7 @@ class HandModel:
         self.device = torch.device(device)
         self.dtype = dtype
         self.urdf_path = asset_path(self.spec.urdf)
-        logging.getLogger('urdf_parser_py').setLevel(logging.ERROR)
-        self.chain = pk.build_chain_from_urdf(self.urdf_path.read_bytes()).to(device=self.device, dtype=dtype)
+        self.chain = _build_chain(self.urdf_path).to(device=self.device, dtype=dtype)
         all_joints = self.chain.get_joint_parameter_names()
         if tuple(all_joints[:6]) != VIRTUAL_JOINTS:
             raise ValueError(f'{self.urdf_path}: expected the six virtual joints first, got {all_joints[:6]}')
@@ -305,6 +302,16 @@ class HandModel:
                 return frame
             frame, parent = (frames_by_child[parent.name] if parent is not None else (None, None))
         return None
+
+
+def _build_chain(urdf_path) -> pk.Chain:
+    """Parse a URDF with pytorch-kinematics, without its stderr notes on Gazebo/transmission tags."""
+    from pytorch_kinematics.urdf_parser_py.xml_reflection import core
+    report, core.on_error = core.on_error, (lambda message: None)
+    try:
+        return pk.build_chain_from_urdf(urdf_path.read_bytes())
+    finally:
+        core.on_error = report
 
 
 def _signed_distance(queries: torch.Tensor, surface: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
