@@ -1,0 +1,1 @@
+"""MultiDex-style grasp synthesis and the DexGrasp grasp dataset."""

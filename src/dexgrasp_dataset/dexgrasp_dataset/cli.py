@@ -1,0 +1,102 @@
+r"""``synthesize_grasps``: make or extend the grasp dataset, per hand and object, resumable, in parallel.
+
+Example (2 hands x 2 training objects, 32 candidates each, 2 worker processes)::
+
+    synthesize_grasps --hands allegro ezgripper --objects contactdb+apple ycb+baseball \\
+        --batch-size 32 --steps 300 --workers 2 --out src/dexgrasp_dataset/data --gallery
+
+Shards already on disk are skipped; every shard is written atomically and index.json is rebuilt after
+each, so an interrupted run continues where it stopped. ``--seeds`` adds further shards per pair.
+"""
+import argparse
+from dataclasses import replace
+import multiprocessing
+import os
+from pathlib import Path
+import sys
+import time
+
+from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from dexgrasp_hands.objects import multidex_split
+
+from .config import SynthesisConfig
+from .dataset import rebuild_index, shard_done, shard_stem, write_shard
+
+DEFAULT_OUT = Path('src/dexgrasp_dataset/data')
+
+
+def _objects(names: list) -> list:
+    split = multidex_split()
+    chosen = []
+    for name in names:
+        chosen += split['train'] + split['test'] if name == 'all' else split.get(name, [name])
+    return list(dict.fromkeys(chosen))
+
+
+def _run_job(job):
+    os.environ.setdefault('OMP_NUM_THREADS', '1')
+    from .synthesis import synthesize_shard
+    hand, object_name, seed, config, out, gallery = job
+    grasps, metadata = synthesize_shard(hand, object_name, seed, config)
+    write_shard(out, grasps, metadata)
+    if gallery:
+        from .gallery import render_gallery
+        render_gallery(grasps, Path(out) / 'gallery' / f'{shard_stem(hand, object_name, seed)}.png')
+    return metadata
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command's argument parser."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES), help='hand names (default: all five)')
+    parser.add_argument('--objects', nargs='+', default=['train'],
+                        help="object names, or 'train', 'test', 'all' (MultiDex split); default train")
+    parser.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
+    parser.add_argument('--batch-size', type=int, default=SynthesisConfig.batch_size)
+    parser.add_argument('--steps', type=int, default=SynthesisConfig().anneal.n_steps)
+    parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
+    parser.add_argument('--out', type=Path, default=DEFAULT_OUT, help=f'dataset root (default {DEFAULT_OUT})')
+    parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the synthesis for every (hand, object, seed) shard not yet on disk."""
+    args = build_parser().parse_args(argv)
+    from tqdm import tqdm
+    try:
+        hands = [hand_spec(hand).name for hand in args.hands]
+    except ValueError as error:
+        print(error, file=sys.stderr)
+        return 2
+    config = replace(SynthesisConfig(batch_size=args.batch_size)).with_steps(args.steps)
+    jobs = [(hand, obj, seed, config, args.out, args.gallery)
+            for hand in hands for obj in _objects(args.objects) for seed in args.seeds
+            if not shard_done(args.out, hand, obj, seed)]
+    print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
+    started = time.perf_counter()
+    with tqdm(total=len(jobs), unit='shard') as bar:
+        if args.workers > 1 and len(jobs) > 1:
+            context = multiprocessing.get_context('spawn')
+            with context.Pool(args.workers) as pool:
+                for metadata in pool.imap_unordered(_run_job, jobs):
+                    _report(bar, metadata, args.out)
+        else:
+            for job in jobs:
+                _report(bar, _run_job(job), args.out)
+    rebuild_index(args.out)
+    print(f'done in {time.perf_counter() - started:.0f} s', file=sys.stderr)
+    return 0
+
+
+def _report(bar, metadata: dict, out) -> None:
+    rebuild_index(out)
+    valid = metadata['n_valid'] if metadata['validated'] else 'unvalidated'
+    bar.set_postfix_str(f"{metadata['hand']}/{metadata['object']}: {metadata['n_candidate_ok']}/"
+                        f"{metadata['n_tried']} ok, valid {valid}, {metadata['seconds']:.0f} s")
+    bar.update()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Typed settings of the grasp synthesis; every number that changes a result lives here.
+
+Defaults follow DexGraspNet's annealing (Wang et al. 2023, after DFC, Liu et al. 2021): energy weights
+w_dis = w_pen = 100, w_spen = 10, w_joints = 1; RMSProp steps of 0.005 decayed by 0.95 every 50 steps;
+Metropolis acceptance at temperature 18 decayed by 0.95 every 30 steps; each contact index is resampled
+with probability 0.5 per step. DexGraspNet runs 6000 steps of 0.005 on a GPU; the CPU default here
+is 500 steps of 0.01.
+"""
+from dataclasses import asdict, dataclass, field, replace
+import hashlib
+import json
+
+
+@dataclass(frozen=True)
+class EnergyWeights:
+    """Weights of the energy terms (force closure has weight 1)."""
+
+    fc: float = 1.0
+    distance: float = 100.0          # contacts to the object surface (sum of |d|, metres)
+    object_in_hand: float = 100.0    # object points inside the hand (sum of depths, metres)
+    hand_in_object: float = 100.0    # hand points inside the object (sum of depths, metres)
+    self_penetration: float = 10.0   # points of different fingers closer than the margin
+    joint_limits: float = 1.0        # radians beyond the URDF limits
+
+
+@dataclass(frozen=True)
+class InitSettings:
+    """Where the optimization starts: the open hand in front of the object's convex hull."""
+
+    distance_lower_m: float = 0.01   # grasp point (pad centroid) this far outside the hull...
+    distance_upper_m: float = 0.04   # ...up to this far
+    cone_angle_rad: float = 0.5236   # approach axis jittered within this cone about the inward normal
+    theta_jitter: float = 0.1        # flexion joints: pre-grasp + this fraction of their range, at random
+    spread_fraction: float = 0.5     # abduction joints: uniform in this central fraction of their range
+
+
+@dataclass(frozen=True)
+class AnnealSettings:
+    """Annealed RMSProp with Metropolis acceptance and contact resampling (DexGraspNet's schedule)."""
+
+    n_steps: int = 500
+    step_size: float = 0.01
+    step_size_period: int = 50
+    starting_temperature: float = 18.0
+    temperature_decay: float = 0.95
+    annealing_period: int = 30
+    rmsprop_mu: float = 0.98
+    switch_probability: float = 0.5
+
+
+@dataclass(frozen=True)
+class SynthesisConfig:
+    """Everything a synthesis run depends on, besides the hand, the object and the seed."""
+
+    batch_size: int = 64
+    n_contacts: int = 4
+    n_hand_points: int = 512          # hand surface points (hand-into-object penetration)
+    n_object_points: int = 2048       # object cloud (contact distance, normals)
+    n_object_penetration_points: int = 128  # subset tested against the hand SDF
+    self_penetration_margin_m: float = 0.005
+    self_penetration_points_per_link: int = 12
+    object_sdf_grid: int = 48
+    weights: EnergyWeights = field(default_factory=EnergyWeights)
+    init: InitSettings = field(default_factory=InitSettings)
+    anneal: AnnealSettings = field(default_factory=AnnealSettings)
+    # candidate filter before physics: contacts within this of the surface, penetration below this
+    max_contact_distance_m: float = 0.01
+    max_penetration_m: float = 0.005
+
+    def to_dict(self) -> dict:
+        """Return the settings as plain JSON-able data."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'SynthesisConfig':
+        """Rebuild settings written by ``to_dict``."""
+        data = dict(data)
+        nested = {'weights': EnergyWeights, 'init': InitSettings, 'anneal': AnnealSettings}
+        for key, kind in nested.items():
+            if key in data:
+                data[key] = kind(**data[key])
+        return cls(**data)
+
+    def tag(self) -> str:
+        """Return a short hash of the settings, stored with every shard."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def with_steps(self, n_steps: int) -> 'SynthesisConfig':
+        """Return a copy with another number of annealing steps."""
+        return replace(self, anneal=replace(self.anneal, n_steps=n_steps))

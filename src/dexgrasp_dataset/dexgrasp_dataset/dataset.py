@@ -1,0 +1,174 @@
+"""The DexGrasp grasp dataset: one shard per (hand, object, seed), an index, and the loader training reads.
+
+Layout (``DATASET_VERSION`` 1) under a root folder::
+
+    index.json                        {"format": "dexgrasp_grasp_dataset", "version": 1, "shards": [...]}
+    <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 1), one row per grasp
+    <hand>/<object>__seed<k>.json     the shard's metadata (what index.json lists)
+
+Per grasp (GraspSet arrays): ``rotation`` (3, 3) and ``translation`` (3,) of the hand base in the object
+frame (metres), ``theta`` (dof,) in ``HandModel.joint_names`` order, and extras: ``energy`` and its terms
+(``energy_fc``, ``energy_distance``, ...), ``contact_distance_m`` (largest contact-to-surface distance),
+``penetration_m`` (geometric, ``synthesis.penetration_depth``), ``candidate_ok`` (passes the geometric
+pre-filter), ``physics_validated``, and when validated ``valid``, ``displacement_m`` (6,) and
+``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``n_tried``, ``n_candidate_ok``,
+``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU seconds of the synthesis), the
+synthesis config and its tag. ``index.json`` is rebuilt from the metadata files, so a crash between a
+shard and the index loses nothing. Files are written to a temporary name and renamed (atomic).
+"""
+from dataclasses import dataclass
+from functools import lru_cache
+import json
+import os
+from pathlib import Path
+import tempfile
+
+import numpy as np
+import torch
+
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_specs import hand_spec, POSE_DIM
+
+DATASET_FORMAT = 'dexgrasp_grasp_dataset'
+DATASET_VERSION = 1
+INDEX_NAME = 'index.json'
+
+
+def shard_stem(hand: str, object_name: str, seed: int) -> str:
+    """Return ``<hand>/<object>__seed<k>`` (relative to the root)."""
+    return f'{hand_spec(hand).name}/{object_name}__seed{seed}'
+
+
+def _atomic_write_bytes(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # the temporary keeps the suffix: numpy would append '.npz' to any other name
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix='.tmp-', suffix=path.suffix)
+    os.close(handle)
+    try:
+        write(Path(temporary))
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+
+
+def write_shard(root, grasps: GraspSet, metadata: dict) -> Path:
+    """Write one shard (npz, then its metadata JSON, both atomically); return the npz path."""
+    root = Path(root)
+    stem = shard_stem(grasps.hand, grasps.object_name, int(metadata['seed']))
+    npz_path = root / f'{stem}.npz'
+    _atomic_write_bytes(npz_path, grasps.save)
+    metadata = dict(metadata, file=f'{stem}.npz', dataset_version=DATASET_VERSION)
+    _atomic_write_bytes(root / f'{stem}.json', lambda p: p.write_text(json.dumps(metadata, indent=1)))
+    return npz_path
+
+
+def shard_done(root, hand: str, object_name: str, seed: int) -> bool:
+    """Return True when the shard and its metadata are both on disk."""
+    stem = Path(root) / shard_stem(hand, object_name, seed)
+    return stem.with_suffix('.npz').exists() and stem.with_suffix('.json').exists()
+
+
+def rebuild_index(root) -> dict:
+    """Collect every shard's metadata into ``index.json`` (atomic); return the index."""
+    root = Path(root)
+    shards = []
+    for meta_path in sorted(root.glob('*/*__seed*.json')):
+        if (root / json.loads(meta_path.read_text())['file']).exists():
+            shards.append(json.loads(meta_path.read_text()))
+    index = {'format': DATASET_FORMAT, 'version': DATASET_VERSION, 'shards': shards}
+    _atomic_write_bytes(root / INDEX_NAME, lambda p: p.write_text(json.dumps(index, indent=1)))
+    return index
+
+
+def read_index(root) -> dict:
+    """Read and check ``index.json``."""
+    path = Path(root) / INDEX_NAME
+    index = json.loads(path.read_text())
+    if index.get('format') != DATASET_FORMAT or index.get('version') != DATASET_VERSION:
+        raise ValueError(f'{path}: format {index.get("format")!r} version {index.get("version")!r}; '
+                         f'this code reads {DATASET_FORMAT!r} version {DATASET_VERSION}')
+    return index
+
+
+@lru_cache(maxsize=8)
+def _hand_model(hand: str):
+    from dexgrasp_hands.hand_model import HandModel
+    return HandModel(hand, n_surface_points=64)
+
+
+@dataclass
+class GraspDataset:
+    """Grasps of several hands and objects, as the training code reads them.
+
+    ``h`` (N, 27) is the paper's pose vector in the object frame rotated by R^-1 (``HandModel.canonical_h``),
+    ``mask`` (N, 27) marks its real entries, ``hand_class`` (N,) the class id, ``rotation`` (N, 3, 3)
+    and
+    ``translation`` (N, 3) the pose in the object frame; ``object_names`` (N,) and ``extras`` per grasp.
+    """
+
+    hand_class: np.ndarray
+    object_names: np.ndarray
+    rotation: np.ndarray
+    translation: np.ndarray
+    h: np.ndarray
+    mask: np.ndarray
+    extras: dict
+
+    def __len__(self) -> int:
+        """Return the number of grasps."""
+        return len(self.h)
+
+
+def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalidated: bool = False) -> list:
+    """Return the GraspSets of the matching shards, each cut to its valid grasps.
+
+    Validated shards keep only ``valid`` grasps. Unvalidated shards are left out unless
+    ``include_unvalidated``, then they keep their ``candidate_ok`` grasps (for development only).
+    """
+    index = read_index(root)
+    hands = None if hands is None else {hand_spec(hand).name for hand in hands}
+    sets = []
+    for shard in index['shards']:
+        if hands is not None and shard['hand'] not in hands:
+            continue
+        if objects is not None and shard['object'] not in objects:
+            continue
+        if split is not None and shard['split'] != split:
+            continue
+        if not shard['validated'] and not include_unvalidated:
+            continue
+        grasps = GraspSet.load(Path(root) / shard['file'])
+        keep = grasps.extras['valid'] if shard['validated'] else grasps.extras['candidate_ok']
+        sets.append(grasps.subset(np.asarray(keep, dtype=bool)))
+    return sets
+
+
+def load_dataset(root, hands=None, objects=None, split=None,
+                 include_unvalidated: bool = False) -> GraspDataset:
+    """Load the matching grasps with their canonical pose vectors h (see ``GraspDataset``)."""
+    parts = {key: [] for key in ('hand_class', 'object_names', 'rotation', 'translation', 'h', 'mask')}
+    extras = {}
+    for grasps in load_grasp_sets(root, hands, objects, split, include_unvalidated):
+        if len(grasps) == 0:
+            continue
+        model = _hand_model(grasps.hand)
+        as_tensor = dict(dtype=torch.float64)
+        h = model.canonical_h(torch.as_tensor(grasps.rotation, **as_tensor),
+                              torch.as_tensor(grasps.translation, **as_tensor),
+                              torch.as_tensor(grasps.theta, **as_tensor)).numpy()
+        parts['hand_class'].append(np.full(len(grasps), model.class_id))
+        parts['object_names'].append(np.full(len(grasps), grasps.object_name))
+        parts['rotation'].append(grasps.rotation)
+        parts['translation'].append(grasps.translation)
+        parts['h'].append(h)
+        parts['mask'].append(np.broadcast_to(model.mask.numpy(), h.shape))
+        for key in ('energy', 'penetration_m', 'contact_distance_m'):
+            extras.setdefault(key, []).append(np.asarray(grasps.extras[key]))
+    if not parts['h']:
+        empty = np.zeros((0, POSE_DIM))
+        return GraspDataset(np.zeros(0, int), np.zeros(0, str), np.zeros((0, 3, 3)), np.zeros((0, 3)),
+                            empty, empty, {})
+    joined = {key: np.concatenate(value) for key, value in parts.items()}
+    return GraspDataset(**joined, extras={key: np.concatenate(value) for key, value in extras.items()})

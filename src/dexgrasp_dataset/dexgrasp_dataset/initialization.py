@@ -1,0 +1,94 @@
+"""Starting grasps: the open hand in front of the object's convex hull, palm toward it (after DexGraspNet).
+
+For each candidate a point p on the convex hull is drawn with its outward normal n; the hand's approach
+axis is aimed at the object along -n jittered within a cone, turned by a random angle about that axis, and
+the hand's grasp point (the centroid of its finger pads in the pre-grasp posture) is put a random distance
+back from p. Flexion joints start near the pre-grasp (open) posture, abduction joints at random spreads.
+"""
+import math
+
+import numpy as np
+import torch
+import trimesh
+
+from .config import InitSettings
+from .object_field import ObjectField
+
+# The direction in the hand's base frame that the palm faces (the way the hand approaches an object),
+# read off the hand models: the mean finger-pad normal of the open hand, or the finger direction for the
+# grippers whose pads face each other. TODO(dexgrasp_hands): a field of HandSpec.
+APPROACH_AXIS = {
+    'ezgripper': (1.0, 0.0, 0.0),
+    'barrett': (0.0, 0.0, 1.0),
+    'robotiq_3finger': (0.0, 0.0, 1.0),
+    'allegro': (1.0, 0.0, 0.0),
+    'shadowhand': (0.0, -1.0, 0.0),
+}
+
+
+def _axis_angle_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (B, 3, 3) about unit axes (B, 3) by angles (B,) (Rodrigues)."""
+    x, y, z = axis.unbind(-1)
+    zero = torch.zeros_like(x)
+    skew = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).view(-1, 3, 3)
+    eye = torch.eye(3, dtype=axis.dtype).expand_as(skew)
+    s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
+    return eye + s * skew + (1 - c) * skew @ skew
+
+
+def rotation_aligning(source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Rotations (B, 3, 3) taking unit vector ``source`` (3,) onto unit vectors ``target`` (B, 3)."""
+    source = source.expand_as(target)
+    axis = torch.cross(source, target, dim=-1)
+    sin = axis.norm(dim=-1)
+    cos = (source * target).sum(-1)
+    other = torch.tensor([0.3, 0.5, 0.8], dtype=target.dtype).expand_as(target)
+    fallback = torch.cross(source, other, dim=-1)
+    axis = torch.where(sin[:, None] > 1e-6, axis, fallback)
+    axis = axis / axis.norm(dim=-1, keepdim=True)
+    return _axis_angle_matrix(axis, torch.atan2(sin, cos))
+
+
+def grasp_point(hand_model) -> torch.Tensor:
+    """Centroid (3,) of the finger pads in the base frame, open (pre-grasp) posture."""
+    theta = hand_model.pregrasp_theta(hand_model.clamp_theta(torch.zeros(1, hand_model.dof,
+                                                                         dtype=hand_model.dtype)))
+    config = torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), theta], dim=-1)
+    return hand_model.contact_candidates(config)[0].mean(dim=0).detach()
+
+
+def initial_configs(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
+                    settings: InitSettings = InitSettings()) -> torch.Tensor:
+    """Return ``batch`` starting configurations (B, 6 + dof), deterministic for the generator's state."""
+    dtype = hand_model.dtype
+    hull: trimesh.Trimesh = object_field.hull
+    hull_seed = int(torch.randint(0, 2 ** 31 - 1, (1,), generator=generator))
+    points, faces = trimesh.sample.sample_surface(hull, batch, seed=hull_seed)
+    p = torch.as_tensor(np.asarray(points), dtype=dtype)
+    n = torch.as_tensor(hull.face_normals[faces], dtype=dtype)
+
+    def uniform(*shape):
+        return torch.rand(*shape, generator=generator, dtype=dtype)
+
+    # approach direction: -n tilted by up to the cone angle, about a random perpendicular axis
+    perpendicular = torch.cross(n, torch.randn(batch, 3, generator=generator, dtype=dtype), dim=-1)
+    perpendicular = perpendicular / perpendicular.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    tilt = _axis_angle_matrix(perpendicular, uniform(batch) * settings.cone_angle_rad)
+    approach = torch.einsum('bij,bj->bi', tilt, -n)
+    axis = torch.tensor(APPROACH_AXIS[hand_model.name], dtype=dtype)
+    roll = _axis_angle_matrix(approach, uniform(batch) * 2 * math.pi)
+    rotation = roll @ rotation_aligning(axis, approach)
+    distance_range = settings.distance_upper_m - settings.distance_lower_m
+    distance = settings.distance_lower_m + uniform(batch) * distance_range
+    centre = p - approach * distance[:, None]
+    translation = centre - torch.einsum('bij,j->bi', rotation, grasp_point(hand_model))
+    # joints: open posture plus jitter; abduction joints at random spreads about the middle of their range
+    span = hand_model.upper - hand_model.lower
+    zero = torch.zeros(batch, hand_model.dof, dtype=dtype)
+    opened = hand_model.pregrasp_theta(hand_model.clamp_theta(zero))
+    theta = opened + (2 * uniform(batch, hand_model.dof) - 1) * settings.theta_jitter * span
+    is_spread = torch.tensor([name in hand_model.spec.abduction_joints for name in hand_model.joint_names])
+    middle = (hand_model.lower + hand_model.upper) / 2
+    spread = middle + (uniform(batch, hand_model.dof) - 0.5) * settings.spread_fraction * span
+    theta = hand_model.clamp_theta(torch.where(is_spread, spread, theta))
+    return hand_model.config_from_pose(rotation, translation, theta)

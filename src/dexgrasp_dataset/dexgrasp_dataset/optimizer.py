@@ -1,0 +1,77 @@
+"""Annealed grasp optimization (DexGraspNet's schedule over the DFC energy), batched and seeded.
+
+Each step proposes ``config - s * grad / sqrt(v)`` (RMSProp-normalized: ``v`` is a running mean over the
+batch of squared gradients, ``s`` the decayed step size) and resamples each contact index with probability
+``switch_probability``; a proposal is accepted with the Metropolis rule ``u < exp((E - E') / T)`` at the
+annealed temperature ``T``, otherwise the candidate keeps its configuration, contacts and gradient.
+"""
+from dataclasses import dataclass
+import time
+
+import torch
+
+from .config import SynthesisConfig
+from .energy import EnergyTerms, GraspEnergy
+from .initialization import initial_configs
+from .object_field import ObjectField
+
+
+@dataclass
+class OptimizationResult:
+    """Final configurations (B, 6 + dof), contact indices (B, n), energy terms and run statistics."""
+
+    config: torch.Tensor
+    contact_index: torch.Tensor
+    energy: EnergyTerms
+    initial_energy: torch.Tensor
+    energy_history: torch.Tensor     # (n_steps + 1,) mean total energy
+    acceptance_rate: float
+    seconds: float
+
+
+def _energy_and_grad(energy: GraspEnergy, config: torch.Tensor, contact_index: torch.Tensor):
+    config = config.detach().requires_grad_(True)
+    terms = energy(config, contact_index)
+    grad, = torch.autograd.grad(terms.total.sum(), config)
+    detached = EnergyTerms(**{key: value.detach() for key, value in terms.__dict__.items()})
+    return detached, grad
+
+
+def optimize_grasps(hand_model, object_field: ObjectField, config: SynthesisConfig = SynthesisConfig(),
+                    seed: int = 0, batch_size: int | None = None, progress=None) -> OptimizationResult:
+    """Run the annealing for one hand on one object; the same seed gives the same result (one thread)."""
+    started = time.perf_counter()
+    batch = batch_size or config.batch_size
+    generator = torch.Generator().manual_seed(seed)
+    energy = GraspEnergy(hand_model, object_field, config)
+    state = initial_configs(hand_model, object_field, batch, generator, config.init)
+    contact_index = torch.randint(0, energy.n_candidates, (batch, config.n_contacts), generator=generator)
+    terms, grad = _energy_and_grad(energy, state, contact_index)
+    initial = terms.total.clone()
+    anneal = config.anneal
+    ema = torch.zeros(state.shape[1], dtype=state.dtype)
+    history = [float(terms.total.mean())]
+    accepted = 0
+    for step in range(1, anneal.n_steps + 1):
+        step_size = anneal.step_size * anneal.temperature_decay ** (step // anneal.step_size_period)
+        ema = anneal.rmsprop_mu * (grad ** 2).mean(dim=0) + (1 - anneal.rmsprop_mu) * ema
+        proposal = state - step_size * grad / (ema.sqrt() + 1e-6)
+        switch = torch.rand(contact_index.shape, generator=generator) < anneal.switch_probability
+        resampled = torch.randint(0, energy.n_candidates, contact_index.shape, generator=generator)
+        proposal_index = torch.where(switch, resampled, contact_index)
+        new_terms, new_grad = _energy_and_grad(energy, proposal, proposal_index)
+        cooling = anneal.temperature_decay ** (step // anneal.annealing_period)
+        temperature = anneal.starting_temperature * cooling
+        u = torch.rand(batch, generator=generator, dtype=state.dtype)
+        accept = u < torch.exp((terms.total - new_terms.total) / temperature)
+        accepted += int(accept.sum())
+        state = torch.where(accept[:, None], proposal.detach(), state)
+        grad = torch.where(accept[:, None], new_grad, grad)
+        contact_index = torch.where(accept[:, None], proposal_index, contact_index)
+        terms = EnergyTerms(**{key: torch.where(accept, getattr(new_terms, key), value)
+                               for key, value in terms.__dict__.items()})
+        history.append(float(terms.total.mean()))
+        if progress is not None:
+            progress(step)
+    return OptimizationResult(state.detach(), contact_index, terms, initial, torch.tensor(history),
+                              accepted / max(1, batch * anneal.n_steps), time.perf_counter() - started)

@@ -1,0 +1,17 @@
+"""Shared fixtures: a small sphere object field and cached hand models (one thread for torch)."""
+import pytest
+import torch
+import trimesh
+
+from dexgrasp_dataset.object_field import ObjectField
+
+torch.set_num_threads(1)
+
+SPHERE_RADIUS_M = 0.04
+
+
+@pytest.fixture(scope='session')
+def sphere_field():
+    """Return a 4 cm sphere as the synthesis sees objects."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=SPHERE_RADIUS_M)
+    return ObjectField.from_mesh('sphere', mesh, n_points=1024, n_penetration_points=64, grid=32)

@@ -1,0 +1,97 @@
+"""The dataset format round-trips, unvalidated grasps are never valid, and the command resumes."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dexgrasp_hands.grasp_set import GraspSet
+
+from dexgrasp_dataset import cli
+from dexgrasp_dataset.dataset import load_dataset, load_grasp_sets, read_index, rebuild_index, shard_done, \
+    write_shard
+from dexgrasp_dataset.synthesis import cached_hand_model
+from dexgrasp_dataset.validation import validate
+
+
+def _random_grasps(hand='allegro', n=5, seed=0):
+    model = cached_hand_model(hand, 1024)
+    rng = np.random.default_rng(seed)
+    angles = torch.as_tensor(rng.uniform(-1, 1, (n, 3)))
+    import pytorch_kinematics as pk
+    rotation = pk.euler_angles_to_matrix(angles, 'XYZ').numpy()
+    extras = {'energy': rng.uniform(size=n).astype(np.float32), 'penetration_m': np.zeros(n, np.float32),
+              'contact_distance_m': np.zeros(n, np.float32), 'candidate_ok': np.arange(n) % 2 == 0}
+    theta = model.random_theta(n, torch.Generator().manual_seed(seed)).numpy()
+    return GraspSet(hand, rotation, rng.normal(size=(n, 3)) * 0.1, theta, 'contactdb+cube_small', 'object',
+                    extras)
+
+
+def _metadata(grasps, validated):
+    return {'hand': grasps.hand, 'object': grasps.object_name, 'split': 'train', 'seed': 0,
+            'n_tried': len(grasps), 'validated': validated}
+
+
+def test_unvalidated_grasps_are_flagged_and_never_valid(monkeypatch):
+    monkeypatch.setattr('dexgrasp_dataset.validation.find_validator', lambda: None)
+    flagged = validate(_random_grasps(), 'contactdb+cube_small')
+    assert not flagged.extras['physics_validated'].any()
+    assert 'valid' not in flagged.extras
+
+
+def test_validator_results_are_stored():
+    def fake_validator(grasps, object_name):
+        n = len(grasps)
+        extras = dict(valid=np.arange(n) < 2, displacement_m=np.zeros((n, 6)),
+                      penetration_m=np.ones(n) * 1e-3)
+        return GraspSet(grasps.hand, grasps.rotation, grasps.translation, grasps.theta, object_name, '',
+                        extras)
+    checked = validate(_random_grasps(), 'contactdb+cube_small', validator=fake_validator)
+    assert checked.extras['valid'].tolist() == [True, True, False, False, False]
+    assert checked.extras['physics_validated'].all()
+    assert checked.extras['displacement_m'].shape == (5, 6)
+
+
+def test_shards_round_trip_through_the_loader(tmp_path):
+    grasps = validate(_random_grasps(), 'contactdb+cube_small',
+                      validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
+                          'valid': np.array([1, 0, 1, 1, 0], bool), 'displacement_m': np.zeros((5, 6))}))
+    write_shard(tmp_path, grasps, _metadata(grasps, True))
+    unvalidated = _random_grasps('ezgripper', 4, seed=3)
+    unvalidated.extras['physics_validated'] = np.zeros(4, bool)
+    write_shard(tmp_path, unvalidated, _metadata(unvalidated, False))
+    assert shard_done(tmp_path, 'allegro', 'contactdb+cube_small', 0)
+    assert not shard_done(tmp_path, 'allegro', 'contactdb+cube_small', 1)
+    index = rebuild_index(tmp_path)
+    assert read_index(tmp_path) == index and len(index['shards']) == 2
+    dataset = load_dataset(tmp_path)
+    assert len(dataset) == 3 and set(dataset.hand_class) == {3}
+    keep = np.array([1, 0, 1, 1, 0], bool)
+    expected_t = np.einsum('nji,nj->ni', grasps.rotation[keep], grasps.translation[keep])   # R^T t
+    np.testing.assert_allclose(dataset.h[:, :3], expected_t, atol=1e-9)
+    np.testing.assert_allclose(dataset.h[:, 3:19], grasps.theta[keep], atol=1e-9)
+    assert (dataset.h[:, 19:] == 0).all() and dataset.mask[0].sum() == 3 + 16
+    np.testing.assert_allclose(dataset.rotation, grasps.rotation[keep])
+    with_dev = load_dataset(tmp_path, include_unvalidated=True)
+    assert len(with_dev) == 3 + 2                                      # ezgripper: candidate_ok rows
+    assert len(load_grasp_sets(tmp_path, hands=['ezgripper'])) == 0
+    bad = json.loads((tmp_path / 'index.json').read_text())
+    bad['version'] = 99
+    (tmp_path / 'index.json').write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match='version 99'):
+        read_index(tmp_path)
+
+
+def test_command_makes_a_shard_and_resumes(tmp_path, capsys):
+    args = ['--hands', 'ezgripper', '--objects', 'contactdb+cube_small', '--batch-size', '2', '--steps', '2',
+            '--out', str(tmp_path)]
+    assert cli.main(args) == 0
+    assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 0)
+    first = (tmp_path / 'ezgripper' / 'contactdb+cube_small__seed0.npz').read_bytes()
+    assert cli.main(args) == 0
+    assert '0 shards to make' in capsys.readouterr().err
+    assert (tmp_path / 'ezgripper' / 'contactdb+cube_small__seed0.npz').read_bytes() == first
+    shard = read_index(tmp_path)['shards'][0]
+    assert shard['n_tried'] == 2 and shard['validated'] in (True, False)
+    if not shard['validated']:
+        assert shard['n_valid'] is None

@@ -1,0 +1,41 @@
+"""The annealing lowers the energy on a sphere for every hand and is deterministic per seed."""
+import pytest
+import torch
+
+from dexgrasp_hands.hand_specs import HAND_NAMES
+
+from dexgrasp_dataset.config import SynthesisConfig
+from dexgrasp_dataset.initialization import APPROACH_AXIS, initial_configs
+from dexgrasp_dataset.optimizer import optimize_grasps
+from dexgrasp_dataset.synthesis import cached_hand_model
+
+SMALL = SynthesisConfig(batch_size=8, n_hand_points=256).with_steps(60)
+
+
+@pytest.mark.parametrize('hand', HAND_NAMES)
+def test_optimizer_lowers_the_energy_on_a_sphere(hand, sphere_field):
+    model = cached_hand_model(hand, 1024)
+    result = optimize_grasps(model, sphere_field, SMALL, seed=1)
+    assert torch.isfinite(result.config).all()
+    assert result.energy.total.mean() < 0.9 * result.initial_energy.mean()
+    assert result.energy.distance.mean() < result.initial_energy.new_tensor(1.0)       # metres, 4 contacts
+
+
+def test_initialization_faces_the_palm_to_the_object(sphere_field):
+    model = cached_hand_model('allegro', 1024)
+    config = initial_configs(model, sphere_field, 16, torch.Generator().manual_seed(0))
+    rotation, translation, _ = model.pose_from_config(config)
+    approach = torch.einsum('bij,j->bi', rotation, torch.tensor(APPROACH_AXIS['allegro']))
+    to_object = -translation / translation.norm(dim=-1, keepdim=True)
+    assert (approach * to_object).sum(-1).mean() > 0.5
+
+
+def test_same_seed_same_grasps_other_seed_other_grasps(sphere_field):
+    model = cached_hand_model('ezgripper', 1024)
+    config = SynthesisConfig(batch_size=4, n_hand_points=128).with_steps(10)
+    first = optimize_grasps(model, sphere_field, config, seed=7)
+    again = optimize_grasps(model, sphere_field, config, seed=7)
+    other = optimize_grasps(model, sphere_field, config, seed=8)
+    assert torch.equal(first.config, again.config)
+    assert torch.equal(first.contact_index, again.contact_index)
+    assert not torch.allclose(first.config, other.config)
