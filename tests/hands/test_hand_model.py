@@ -7,6 +7,7 @@ import trimesh
 
 from mesh_distance import mesh_distance, signed_mesh_distance
 
+from dexgrasp_hands import objects
 from dexgrasp_hands.hand_model import HandInputError, HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec, POSE_DIM, UnknownHand, VIRTUAL_JOINTS
 from dexgrasp_hands.mujoco_hand import compile_hand
@@ -125,3 +126,24 @@ def test_bad_inputs_say_what_is_wrong():
 def test_surface_sampling_is_deterministic():
     first, second = HandModel('barrett', seed=7), HandModel('barrett', seed=7)
     assert torch.equal(first.surface_points_local, second.surface_points_local)
+
+
+def test_penetration_depth_is_zero_apart_and_large_when_overlapping():
+    model = HandModel('allegro')
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
+    object_sdf = objects.object_sdf(sphere)
+    object_points = torch.as_tensor(objects.sample_object_cloud(sphere, 512).points).unsqueeze(0)
+    apart = torch.zeros(1, 6 + model.dof)
+    apart[0, 0] = 0.5
+    overlapping = torch.zeros(1, 6 + model.dof)     # the palm through the sphere's centre
+    depth = model.penetration_depth(torch.cat([apart, overlapping]), object_sdf, object_points)
+    assert depth[0] == 0
+    assert depth[1] > 0.01
+
+
+def test_object_sdf_matches_a_sphere():
+    sdf = objects.object_sdf(trimesh.creation.icosphere(subdivisions=4, radius=0.05))
+    near_surface = torch.tensor([[[0.045, 0.0, 0.0], [0.07, 0.0, 0.0], [0.0, 0.2, 0.0]]])
+    assert torch.allclose(sdf.signed_distance(near_surface), torch.tensor([[-0.005, 0.02, 0.15]]), atol=1e-3)
+    # At the centre the distance field has a kink that trilinear interpolation rounds off by a few mm.
+    assert -0.05 < sdf.signed_distance(torch.zeros(1, 1, 3)).item() < -0.045

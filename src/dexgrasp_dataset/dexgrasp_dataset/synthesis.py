@@ -39,16 +39,8 @@ def object_split(object_name: str) -> str:
 
 
 def penetration_depth(hand_model, object_field: ObjectField, config: torch.Tensor) -> torch.Tensor:
-    """Deepest overlap (B,) of hand and object, metres: hand points in the object grid SDF, object in hand.
-
-    ``HandModel.penetration_depth`` signs the hand points by the nearest object point's normal, which
-    reports hand points beyond a box's edge or corner as deep inside; the object's grid SDF does not.
-    """
-    hand_points = hand_model.surface_cloud(config).points
-    hand_in_object = (-object_field.signed_distance(hand_points)).clamp(min=0).amax(dim=1)
-    object_points = object_field.points.expand(config.shape[0], -1, -1)
-    object_in_hand = (-hand_model.signed_distance_to_hand(object_points, config)).clamp(min=0).amax(dim=1)
-    return torch.maximum(hand_in_object, object_in_hand)
+    """Deepest overlap (B,) of hand and object, metres (``HandModel.penetration_depth`` on the field)."""
+    return hand_model.penetration_depth(config, object_field.sdf, object_field.points.unsqueeze(0))
 
 
 def result_to_grasps(hand_model, object_field: ObjectField, result: OptimizationResult,

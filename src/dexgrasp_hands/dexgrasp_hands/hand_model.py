@@ -21,6 +21,7 @@ import trimesh
 from .assets import asset_path
 from .geometry import read_link_collisions
 from .hand_specs import hand_spec, HandSpec, POSE_DIM, VIRTUAL_JOINTS
+from .sdf_grid import SdfGrids
 
 _PAD_NORMAL_COS = 0.5      # pad points face within 60 deg of the direction the link moves when closing
 _MIN_POINTS_PER_LINK = 8   # every link, however small, shows up in the hand cloud
@@ -180,14 +181,7 @@ class HandModel:
         rotations, translations = transforms[..., :3, :3], transforms[..., :3, 3]
         local = torch.einsum('blji,blmj->lbmi', rotations, points.unsqueeze(1) - translations.unsqueeze(2))
         n_links, batch, n_points, _ = local.shape
-        local = local.reshape(n_links, batch * n_points, 3)
-        lower, upper = self._sdf_lower, self._sdf_upper                                # (L, 3)
-        clamped = torch.maximum(torch.minimum(local, upper[:, None]), lower[:, None])
-        outside = (local - clamped).norm(dim=-1)
-        unit = 2.0 * (clamped - lower[:, None]) / (upper - lower)[:, None] - 1.0
-        sampled = torch.nn.functional.grid_sample(self._sdf_grids, unit.view(n_links, 1, 1, -1, 3),
-                                                  mode='bilinear', align_corners=True)
-        distance = sampled.view(n_links, batch * n_points) + outside
+        distance = self._link_sdf.query(local.reshape(n_links, batch * n_points, 3))
         return distance.amin(dim=0).view(batch, n_points)
 
     def signed_distance_to_object(self, config: torch.Tensor, object_points: torch.Tensor,
@@ -196,12 +190,18 @@ class HandModel:
         cloud = self.surface_cloud(config)
         return _signed_distance(cloud.points, object_points, object_normals)
 
-    def penetration_depth(self, config: torch.Tensor, object_points: torch.Tensor,
-                          object_normals: torch.Tensor) -> torch.Tensor:
-        """Deepest penetration (B,) of the hand into the object, metres (0 when they do not overlap)."""
-        hand_in_object = (-self.signed_distance_to_object(config, object_points, object_normals)).clamp(min=0)
-        object_in_hand = (-self.signed_distance_to_hand(object_points, config)).clamp(min=0)
-        return torch.maximum(hand_in_object.amax(dim=1), object_in_hand.amax(dim=1))
+    def penetration_depth(self, config: torch.Tensor, object_sdf: SdfGrids,
+                          object_points: torch.Tensor) -> torch.Tensor:
+        """Deepest interpenetration (B,) of hand and object, metres (0 when they do not overlap).
+
+        Hand surface points inside the object are measured with the object's signed distance grid (see
+        ``objects.object_sdf``), object surface points inside the hand with the hand's link grids.
+        """
+        hand_points = self.surface_cloud(config).points
+        hand_in_object = (-object_sdf.signed_distance(hand_points)).clamp(min=0).amax(dim=1)
+        batch_points = object_points.expand(config.shape[0], -1, -1)
+        object_in_hand = (-self.signed_distance_to_hand(batch_points, config)).clamp(min=0).amax(dim=1)
+        return torch.maximum(hand_in_object, object_in_hand)
 
     def posed_meshes(self, config: torch.Tensor, index: int = 0) -> list:
         """Return [(trimesh, finger label)] of one configuration of the batch, for rendering and export."""
@@ -243,26 +243,9 @@ class HandModel:
         self._build_sdf_grids()
 
     def _build_sdf_grids(self) -> None:
-        """Signed distance grids (L, 1, Z, Y, X) of every link in its own frame, with their boxes."""
-        import open3d as o3d  # only needed at construction
-        grids, lowers, uppers = [], [], []
-        steps = np.linspace(0.0, 1.0, _SDF_GRID_SIZE)
-        for link in self.collision_links:
-            mesh = self._link_meshes[link]
-            lower = mesh.bounds[0] - _SDF_MARGIN_M
-            upper = mesh.bounds[1] + _SDF_MARGIN_M
-            axes = [lower[k] + steps * (upper[k] - lower[k]) for k in range(3)]
-            z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing='ij')
-            scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32))
-            queries = np.stack([x, y, z], axis=-1).reshape(-1, 3).astype(np.float32)
-            grids.append(scene.compute_signed_distance(queries).numpy().reshape(z.shape))
-            lowers.append(lower)
-            uppers.append(upper)
-        as_tensor = dict(device=self.device, dtype=self.dtype)
-        self._sdf_grids = torch.as_tensor(np.stack(grids)[:, None], **as_tensor)
-        self._sdf_lower = torch.as_tensor(np.stack(lowers), **as_tensor)
-        self._sdf_upper = torch.as_tensor(np.stack(uppers), **as_tensor)
+        """Signed distance grid of every link in its own frame."""
+        self._link_sdf = SdfGrids.from_meshes([self._link_meshes[link] for link in self.collision_links],
+                                              _SDF_GRID_SIZE, _SDF_MARGIN_M, self.device, self.dtype)
 
     def _pad_points(self) -> torch.Tensor:
         """Finger points whose normal faces the way the link moves when its joint closes (positive)."""

@@ -12,9 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import open3d as o3d
+import torch
 import trimesh
 
 from .assets import asset_path
+from .sdf_grid import SdfGrids
 
 
 class UnknownObject(ValueError):
@@ -115,6 +117,12 @@ def sample_object_cloud(mesh: trimesh.Trimesh, n_points: int = 2048, seed: int =
     normals = np.asarray(cloud.normals, dtype=np.float32)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True).clip(min=1e-9)
     return ObjectCloud(points, normals)
+
+
+def object_sdf(mesh: trimesh.Trimesh, resolution: int = 48, margin_m: float = 0.03, device='cpu',
+               dtype=torch.float32) -> SdfGrids:
+    """Signed distance grid of an object mesh (its frame), for penetration of hand points into it."""
+    return SdfGrids.from_meshes([mesh], resolution, margin_m, device, dtype)
 
 
 def estimate_normals(points: np.ndarray, k_neighbours: int = 30) -> np.ndarray:
