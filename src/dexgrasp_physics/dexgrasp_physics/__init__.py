@@ -1,0 +1,1 @@
+"""Physics Discriminator of DexGrasp in MuJoCo."""

@@ -1,0 +1,193 @@
+"""physics_node: the Physics Discriminator over ROS 2 -- a thin node over PhysicsValidator.
+
+Service ``/dexgrasp/validate_grasps`` (dexgrasp_msgs/ValidateGrasps), and a topic mode: the latest object
+cloud from ``/dexgrasp/object_cloud`` (PointCloud2) is used to validate every GraspArray arriving on
+``/dexgrasp/grasp_candidates``; the result goes to ``/dexgrasp/validated_grasps`` (valid ones flagged,
+quality filled). Bad input is answered with success=false and a message; the node keeps serving.
+"""
+import time
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+import torch
+import trimesh
+
+from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
+from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
+from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
+from dexgrasp_msgs.msg import GraspArray
+from dexgrasp_msgs.srv import ValidateGrasps
+
+from .collision import DecompositionError
+from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
+from .reconstruction import ReconstructionError
+from .validator import GraspInputError, PhysicsValidator
+
+SERVICE = '/dexgrasp/validate_grasps'
+CLOUD_TOPIC = '/dexgrasp/object_cloud'
+CANDIDATES_TOPIC = '/dexgrasp/grasp_candidates'
+VALIDATED_TOPIC = '/dexgrasp/validated_grasps'
+INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
+                DecompositionError, ParameterError)
+
+
+class BadRequest(ValueError):
+    """A request the node refuses, with the reason for the caller."""
+
+
+def _mesh_from_msg(mesh_msg) -> trimesh.Trimesh | None:
+    if not mesh_msg.vertices and not mesh_msg.triangles:
+        return None
+    vertices = np.array([[v.x, v.y, v.z] for v in mesh_msg.vertices], dtype=np.float64).reshape(-1, 3)
+    faces = np.array([list(t.vertex_indices) for t in mesh_msg.triangles], dtype=np.int64).reshape(-1, 3)
+    if len(faces) and (faces.max() >= len(vertices)):
+        raise BadRequest(f'mesh triangle uses vertex {int(faces.max())}; the mesh has {len(vertices)} '
+                         'vertices')
+    return trimesh.Trimesh(vertices, faces, process=True)
+
+
+class PhysicsNode(Node):
+    """Validates grasps in MuJoCo on request (service) or as they stream in (topics)."""
+
+    def __init__(self):
+        """Declare the parameters, build the validator, open the service and topics."""
+        super().__init__('physics_node')
+        self._declare('protocol', 'paper', 'test acceleration: paper (0.5 m/s^2) or strict (9.81 m/s^2)')
+        self._declare('threshold_m', 0.02, 'the grasp fails if the object moves more than this (m)')
+        self._declare('refinement', True, 'contact-aware refinement before the test (paper Sec. 3.3)')
+        self._declare('workers', 0, 'simulation worker processes; 0 = one per CPU core')
+        self._declare('cache_dir', '', 'where convex decompositions are cached; empty = ~/.cache/dexgrasp')
+        self._validator = self._make_validator(self._current())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        work = MutuallyExclusiveCallbackGroup()        # one validation at a time: they share the workers
+        self._service = self.create_service(ValidateGrasps, SERVICE, self._on_validate, callback_group=work)
+        self._latest_cloud = None
+        self.create_subscription(PointCloud2, CLOUD_TOPIC, self._on_cloud, qos_profile_sensor_data,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(GraspArray, CANDIDATES_TOPIC, self._on_candidates, reliable,
+                                 callback_group=work)
+        self._publisher = self.create_publisher(GraspArray, VALIDATED_TOPIC, reliable)
+        self.get_logger().info(f'serving {SERVICE}; topics {CLOUD_TOPIC} + {CANDIDATES_TOPIC} -> '
+                               f'{VALIDATED_TOPIC}; {self._validator.params.protocol_tag}, '
+                               f'{self._validator.pool.workers} workers')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare(self, name, default, description):
+        types = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
+                 bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
+        descriptor = ParameterDescriptor(description=description, type=types[type(default)])
+        self.declare_parameter(name, default, descriptor)
+
+    def _current(self, overrides=None) -> dict:
+        values = {name: self.get_parameter(name).value
+                  for name in ('protocol', 'threshold_m', 'refinement', 'workers', 'cache_dir')}
+        values.update(overrides or {})
+        return values
+
+    @staticmethod
+    def _params(values: dict) -> PhysicsParams:
+        params = PhysicsParams(protocol=values['protocol'], threshold_m=float(values['threshold_m']))
+        return params.with_changes(refinement__enabled=bool(values['refinement']))
+
+    def _make_validator(self, values: dict) -> PhysicsValidator:
+        workers = int(values['workers']) or None
+        return PhysicsValidator(self._params(values), workers=workers, cache_dir=values['cache_dir'] or None)
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        values = self._current({p.name: p.value for p in parameters})
+        if values['protocol'] not in PROTOCOL_ACCELERATION:
+            return SetParametersResult(successful=False, reason=f'protocol {values["protocol"]!r}; expected '
+                                       f'one of {sorted(PROTOCOL_ACCELERATION)}')
+        if int(values['workers']) < 0:
+            return SetParametersResult(successful=False, reason=f'workers {values["workers"]}; expected >= 0')
+        try:
+            params = self._params(values)
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if any(p.name in ('workers', 'cache_dir') for p in parameters):
+            self._validator.close()
+            self._validator = self._make_validator(values)
+        self._validator.params = params
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ requests
+    def _target(self, cloud_msg, mesh_msg, frame_id: str):
+        mesh = _mesh_from_msg(mesh_msg) if mesh_msg is not None else None
+        has_cloud = cloud_msg is not None and cloud_msg.width * cloud_msg.height > 0
+        if mesh is None or has_cloud:
+            if cloud_msg is None:
+                raise BadRequest(f'no object cloud received on {CLOUD_TOPIC} yet')
+            if cloud_msg.header.frame_id and frame_id and cloud_msg.header.frame_id != frame_id:
+                raise BadRequest(f'cloud is in frame {cloud_msg.header.frame_id!r}, grasps in {frame_id!r}; '
+                                 'send both in the same frame')
+            points = cloud_to_xyz(cloud_msg, CloudCheck())
+        return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points)
+
+    def _validate(self, grasps_msg: GraspArray, cloud_msg, mesh_msg):
+        if not grasps_msg.grasps:
+            raise BadRequest('grasp array is empty; send at least one grasp')
+        hand = hand_spec(grasps_msg.grasps[0].hand_name).name
+        joint_names = self._validator.hand_model(hand).joint_names
+        grasps = msg_to_grasp_set(grasps_msg, joint_names)
+        target = self._target(cloud_msg, mesh_msg, grasps_msg.header.frame_id)
+        result, _ = self._validator.validate(grasps, target)
+        pregrasp = self._validator.hand_model(hand).pregrasp_theta(torch.as_tensor(result.theta)).numpy()
+        message = grasp_set_to_msg(result, joint_names, grasps_msg.header, grasps_msg.request_id, pregrasp)
+        return message, result
+
+    def _on_validate(self, request, response):
+        started = time.perf_counter()
+        try:
+            response.grasps, result = self._validate(request.grasps, request.cloud, request.mesh)
+            response.num_valid = int(result.extras['valid'].sum())
+            response.success = True
+            response.message = (f'{response.num_valid} of {len(result)} grasps valid '
+                                f'({self._validator.params.protocol_tag})')
+        except INPUT_ERRORS + (BadRequest,) as error:
+            response.success = False
+            response.message = str(error)
+            self.get_logger().warn(f'refused a request: {error}')
+        except Exception as error:  # the node keeps serving whatever a request does to the library
+            response.success = False
+            response.message = f'internal error: {type(error).__name__}: {error}'
+            self.get_logger().error(response.message)
+        response.elapsed_s = time.perf_counter() - started
+        return response
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        self._latest_cloud = msg
+
+    def _on_candidates(self, msg: GraspArray) -> None:
+        try:
+            validated, result = self._validate(msg, self._latest_cloud, None)
+        except Exception as error:  # a topic has no one to answer: log and drop the batch
+            self.get_logger().warn(f'dropped {len(msg.grasps)} candidates: {error}')
+            return
+        self._publisher.publish(validated)
+
+
+def main(args=None):
+    """Run the node until interrupted."""
+    rclpy.init(args=args)
+    node = PhysicsNode()
+    executor = MultiThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node._validator.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,175 @@
+"""The Physics Discriminator as a library: prepare an object once, then refine, test and measure grasps.
+
+Usage::
+
+    validator = PhysicsValidator(PhysicsParams(protocol='paper'), workers=2)
+    target = validator.prepare_object(mesh=load_object('contactdb+mug').mesh)     # or cloud=points
+    result = validator.validate(grasps, target)       # GraspSet, refined, with extras filled
+"""
+from dataclasses import dataclass
+import hashlib
+import time
+
+import numpy as np
+import torch
+import trimesh
+
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_model import HandModel
+
+from .collision import CoacdSettings, convex_pieces, ConvexPieces
+from .object_geometry import ObjectGeometry
+from .params import PhysicsParams
+from .reconstruction import check_cloud, reconstruct_mesh
+from .refinement import refine_grasps
+from .workers import SimulationPool
+
+HAND_SURFACE_POINTS = 1024      # for refinement and penetration (HandModel's default sampling)
+
+
+NEAR_SURFACE_M = 0.01          # hand points farther out than this cannot be inside the object
+
+
+class GraspInputError(ValueError):
+    """Grasps that cannot be validated (wrong joint count, NaN, no grasps); the message says why."""
+
+
+@dataclass
+class PreparedObject:
+    """An object ready for validation: its mesh, exact geometry queries and convex pieces."""
+
+    mesh: trimesh.Trimesh
+    geometry: ObjectGeometry
+    pieces: ConvexPieces
+    reconstruction: str          # '' when the mesh was given, else the reconstruction method
+
+
+@dataclass
+class ValidationDetails:
+    """What the verdicts came from, per grasp, for plots and debugging."""
+
+    initial_config: np.ndarray   # (N, 6 + dof)
+    refined_config: np.ndarray
+    settled_config: np.ndarray
+    trajectories: list           # per grasp (6, steps + 1, 3) or None
+    elapsed_s: float
+
+
+class PhysicsValidator:
+    """Refinement + six-direction test + penetration depth, with cached hand models, objects and scenes."""
+
+    def __init__(self, params: PhysicsParams = PhysicsParams(), workers: int | None = None, cache_dir=None,
+                 coacd: CoacdSettings = CoacdSettings()):
+        """Keep the settings; hand models, objects and worker processes are made when first needed."""
+        self.params = params
+        self.cache_dir = cache_dir
+        self.coacd = coacd
+        self.pool = SimulationPool(workers)
+        self._hands = {}
+        self._objects = {}
+        self._reconstructions = {}
+
+    def close(self) -> None:
+        """Stop the worker processes."""
+        self.pool.close()
+
+    def hand_model(self, hand) -> HandModel:
+        """Return the cached HandModel of a hand (name or class id)."""
+        if hand not in self._hands:
+            self._hands[hand] = HandModel(hand, n_surface_points=HAND_SURFACE_POINTS)
+        return self._hands[hand]
+
+    def prepare_object(self, mesh: trimesh.Trimesh | None = None,
+                       cloud: np.ndarray | None = None) -> PreparedObject:
+        """Decompose ``mesh`` (or a mesh reconstructed from ``cloud``); cached by the mesh's hash.
+
+        Raises ReconstructionError for an unusable cloud, DecompositionError for an unusable mesh.
+        """
+        reconstruction = ''
+        if mesh is None:
+            if cloud is None:
+                raise ValueError('give an object mesh or a cloud to reconstruct one from')
+            cloud = check_cloud(cloud)
+            key = hashlib.sha256(np.ascontiguousarray(cloud).tobytes()).hexdigest()
+            if key not in self._reconstructions:    # a robot sends the same cloud with every batch
+                self._reconstructions[key] = reconstruct_mesh(cloud)
+            mesh, reconstruction = self._reconstructions[key]
+        pieces = convex_pieces(mesh, self.cache_dir, self.coacd)
+        if pieces.mesh_hash not in self._objects:
+            self._objects[pieces.mesh_hash] = PreparedObject(mesh, ObjectGeometry(mesh), pieces,
+                                                             reconstruction)
+        return self._objects[pieces.mesh_hash]
+
+    def validate(self, grasps: GraspSet, target: PreparedObject, record_trajectories: bool = False,
+                 params: PhysicsParams | None = None) -> tuple:
+        """Return (refined GraspSet with the verdicts in extras, ValidationDetails)."""
+        params = params or self.params
+        started = time.perf_counter()
+        hand_model = self.hand_model(grasps.hand)
+        config = _initial_config(hand_model, grasps)
+        refined = config
+        if params.refinement.enabled:
+            refined = refine_grasps(hand_model, config, target.geometry, params.refinement).config
+        outcomes = self.pool.run(hand_model.name, hand_model.joint_names, target.pieces, params, config,
+                                 refined, record_trajectories)
+        settled = np.stack([o.settled_config for o in outcomes])
+        # The paper's collision depth is that of the refined grasp (which includes the refinement's
+        # deliberate squeeze of press_depth_m); where the controller actually holds it is kept beside it.
+        penetration = penetration_depth(hand_model, refined, target.geometry)
+        result = _result_set(grasps, refined, outcomes, penetration, params)
+        result.extras['settled_penetration_m'] = penetration_depth(hand_model, settled, target.geometry)
+        details = ValidationDetails(config, refined, settled, [o.trajectory_m for o in outcomes],
+                                    time.perf_counter() - started)
+        return result, details
+
+
+def _initial_config(hand_model: HandModel, grasps: GraspSet) -> np.ndarray:
+    if len(grasps) == 0:
+        raise GraspInputError('no grasps to validate')
+    if grasps.theta.shape[1] != hand_model.dof:
+        raise GraspInputError(f'{hand_model.name} grasps need {hand_model.dof} joint angles '
+                              f'({", ".join(hand_model.joint_names)}); got {grasps.theta.shape[1]}')
+    values = np.concatenate([grasps.rotation.reshape(len(grasps), -1), grasps.translation, grasps.theta],
+                            axis=1)
+    if not np.isfinite(values).all():
+        raise GraspInputError('grasps have NaN or inf values')
+    if np.abs(grasps.translation).max() > 10.0:
+        raise GraspInputError(f'a grasp lies {np.abs(grasps.translation).max():.1f} m from the object; '
+                              'expected poses in the object frame within 10 m')
+    rotation, translation, theta = (torch.as_tensor(v, dtype=hand_model.dtype)
+                                    for v in (grasps.rotation, grasps.translation, grasps.theta))
+    config = hand_model.config_from_pose(rotation, translation, theta)
+    config = config.numpy().astype(np.float64)
+    config[:, :3] = grasps.translation            # keep full precision where no conversion is needed
+    config[:, 6:] = grasps.theta
+    return config
+
+
+def penetration_depth(hand_model: HandModel, config: np.ndarray, geometry: ObjectGeometry) -> np.ndarray:
+    """Deepest point (N,) of the hand's surface inside the object mesh, metres (0 when apart)."""
+    with torch.no_grad():
+        points = hand_model.surface_cloud(torch.as_tensor(config, dtype=hand_model.dtype)).points.numpy()
+    # Exact (ray-cast) distances only where the fast point-to-plane estimate says "near or inside".
+    depth = np.zeros(points.shape[:2])
+    candidates = geometry.approximate_signed_distance(points) < NEAR_SURFACE_M
+    if candidates.any():
+        depth[candidates] = np.clip(-geometry.signed_distance(points[candidates]), 0.0, None)
+    return depth.max(axis=1)
+
+
+def _result_set(grasps, refined, outcomes, penetration, params) -> GraspSet:
+    extras = {key: value for key, value in grasps.extras.items() if key == 'id'}
+    n = len(grasps)
+    extras.update(
+        physics_checked=np.ones(n, dtype=bool),
+        valid=np.array([o.valid for o in outcomes]),
+        displacement_m=np.stack([o.displacement_m for o in outcomes]),
+        penetration_m=penetration,
+        failure_reason=np.array([o.failure_reason for o in outcomes], dtype=str),
+        physics_protocol=np.array([params.protocol] * n, dtype=str),
+        protocol_detail=np.array([params.protocol_tag] * n, dtype=str),
+        settle_displacement_m=np.array([o.settle_displacement_m for o in outcomes]),
+    )
+    # The base rotation is not refined: keep the caller's matrix exactly.
+    return GraspSet(grasps.hand, grasps.rotation, refined[:, :3], refined[:, 6:], grasps.object_name,
+                    grasps.frame_id, extras)

@@ -1,0 +1,70 @@
+"""Simulation of many grasps in worker processes, each keeping its compiled (hand, object) models.
+
+Refinement and penetration are batched torch/Open3D work done once in the calling process; only the MuJoCo
+part (milliseconds per grasp, single-threaded) is spread over processes. Workers are started with
+``spawn``: the node's process has DDS threads, and forking a threaded process is unsafe.
+"""
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+import os
+
+import numpy as np
+
+from .collision import ConvexPieces
+from .params import PhysicsParams
+from .scene import GraspScene
+from .simulate import run_acceleration_test
+
+_SCENES = {}          # per process: (hand, mesh hash, model settings) -> GraspScene
+MAX_CACHED_SCENES = 32
+
+
+def _scene(hand: str, joint_names: tuple, pieces: ConvexPieces, params: PhysicsParams) -> GraspScene:
+    key = (hand, pieces.mesh_hash, params.model_key())
+    if key not in _SCENES:
+        if len(_SCENES) >= MAX_CACHED_SCENES:
+            _SCENES.pop(next(iter(_SCENES)))
+        _SCENES[key] = GraspScene.build(hand, joint_names, pieces, params)
+    return _SCENES[key]
+
+
+def simulate_chunk(hand: str, joint_names: tuple, pieces: ConvexPieces, params: PhysicsParams,
+                   configs: np.ndarray, targets: np.ndarray, record: bool = False) -> list:
+    """Run the test for each (config, target) pair; return the SimulationOutcomes in order."""
+    scene = _scene(hand, joint_names, pieces, params)
+    return [run_acceleration_test(scene, config, target, params, record)
+            for config, target in zip(configs, targets)]
+
+
+def _quiet_worker() -> None:
+    # One MuJoCo thread per process is the point; keep BLAS/torch from spawning more.
+    os.environ.setdefault('OMP_NUM_THREADS', '1')
+
+
+class SimulationPool:
+    """``workers`` processes (1: run in this process), used for every call until closed."""
+
+    def __init__(self, workers: int | None = None):
+        """Start nothing yet: the processes start on the first call that needs more than one."""
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._executor = None
+
+    def run(self, hand, joint_names, pieces, params, configs, targets, record=False) -> list:
+        """Simulate all grasps, split into one contiguous chunk per worker; outcomes in input order."""
+        n = len(configs)
+        if self.workers == 1 or n < 2:
+            return simulate_chunk(hand, tuple(joint_names), pieces, params, configs, targets, record)
+        if self._executor is None:
+            context = multiprocessing.get_context('spawn')
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker)
+        bounds = np.linspace(0, n, min(n, self.workers * 2) + 1).astype(int)
+        futures = [self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces, params,
+                                         configs[a:b], targets[a:b], record)
+                   for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        return [outcome for future in futures for outcome in future.result()]
+
+    def close(self) -> None:
+        """Stop the worker processes."""
+        if self._executor is not None:
+            self._executor.shutdown(cancel_futures=True)
+            self._executor = None
