@@ -9,6 +9,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>dexgrasp_hands</exec_depend>
+  <exec_depend>dexgrasp_physics</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

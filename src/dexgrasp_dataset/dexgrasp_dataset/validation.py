@@ -1,33 +1,22 @@
-"""The seam to the physics validator (package ``dexgrasp_physics``, written in parallel).
+"""Physics validation of synthesized candidates (``dexgrasp_physics.validate_grasp_set``).
 
 ``validate(grasps, object_name)`` returns the grasps with the physics results in ``extras``: ``valid``
 (bool), ``displacement_m`` (N, 6) and ``physics_penetration_m`` (N,), and ``physics_validated`` (all True).
-When the validator is not importable the grasps come back with ``physics_validated`` all False and no
-``valid`` flag: unvalidated candidates are never marked valid.
+When no validator can be had the grasps come back with ``physics_validated`` all False and no ``valid``
+flag: unvalidated candidates are never marked valid.
 """
-import importlib
-
 import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 
-# Where the validator's library function is expected (first found wins); it takes (GraspSet, object name)
-# and returns a GraspSet with extras valid, displacement_m and penetration_m.
-_VALIDATOR_LOCATIONS = (('dexgrasp_physics', 'validate_grasp_set'),
-                        ('dexgrasp_physics.validate', 'validate_grasp_set'))
-
 
 def find_validator():
-    """Return the physics validator function, or None when ``dexgrasp_physics`` does not offer one yet."""
-    for module_name, function_name in _VALIDATOR_LOCATIONS:
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError:
-            continue
-        function = getattr(module, function_name, None)
-        if callable(function):
-            return function
-    return None
+    """Return the physics validator function, or None when ``dexgrasp_physics`` is not installed."""
+    try:
+        from dexgrasp_physics import validate_grasp_set
+    except ImportError:
+        return None
+    return validate_grasp_set
 
 
 def validate(grasps: GraspSet, object_name: str, validator=None) -> GraspSet:

@@ -16,6 +16,7 @@ import trimesh
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
+from dexgrasp_hands.objects import load_object
 
 from .collision import CoacdSettings, convex_pieces, ConvexPieces
 from .object_geometry import ObjectGeometry
@@ -173,3 +174,23 @@ def _result_set(grasps, refined, outcomes, penetration, params) -> GraspSet:
     # The base rotation is not refined: keep the caller's matrix exactly.
     return GraspSet(grasps.hand, grasps.rotation, refined[:, :3], refined[:, 6:], grasps.object_name,
                     grasps.frame_id, extras)
+
+
+_DEFAULT_VALIDATOR = None
+
+
+def validate_grasp_set(grasps: GraspSet, object_name: str,
+                       validator: PhysicsValidator | None = None) -> GraspSet:
+    """Judge grasps on a MultiDex object by name (paper protocol, refinement on); the library entry point.
+
+    A module-wide PhysicsValidator keeps its worker processes and decomposed objects between calls.
+    """
+    global _DEFAULT_VALIDATOR
+    if validator is None:
+        if _DEFAULT_VALIDATOR is None:
+            _DEFAULT_VALIDATOR = PhysicsValidator()
+        validator = _DEFAULT_VALIDATOR
+    target = validator.prepare_object(mesh=load_object(object_name).mesh)
+    judged, _ = validator.validate(grasps, target)
+    judged.object_name = object_name
+    return judged
