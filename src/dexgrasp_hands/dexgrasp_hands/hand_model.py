@@ -240,12 +240,16 @@ class HandModel:
         link_labels = torch.tensor([self.spec.finger_label(link) for link in self.collision_links])
         self.surface_finger_labels = link_labels[self.surface_link_index.cpu()].to(self.device)
         self.contact_candidate_index = self._pad_points().nonzero().squeeze(1)
-        self._build_sdf_grids()
+        self._link_sdf_grids = None
 
-    def _build_sdf_grids(self) -> None:
-        """Signed distance grid of every link in its own frame."""
-        self._link_sdf = SdfGrids.from_meshes([self._link_meshes[link] for link in self.collision_links],
-                                              _SDF_GRID_SIZE, _SDF_MARGIN_M, self.device, self.dtype)
+    @property
+    def _link_sdf(self) -> SdfGrids:
+        """Signed distance grid of every link in its own frame, built on first use (about 1 s)."""
+        if self._link_sdf_grids is None:
+            meshes = [self._link_meshes[link] for link in self.collision_links]
+            self._link_sdf_grids = SdfGrids.from_meshes(meshes, _SDF_GRID_SIZE, _SDF_MARGIN_M, self.device,
+                                                        self.dtype)
+        return self._link_sdf_grids
 
     def _pad_points(self) -> torch.Tensor:
         """Finger points whose normal faces the way the link moves when its joint closes (positive)."""

@@ -19,7 +19,8 @@ def _decimated_faces(mesh) -> np.ndarray:
     return triangles
 
 
-def _set_equal_axes(ax, points: np.ndarray) -> None:
+def set_equal_axes(ax, points: np.ndarray) -> None:
+    """Give a 3-D axis equal scales around the points."""
     centre = (points.max(axis=0) + points.min(axis=0)) / 2
     radius = (points.max(axis=0) - points.min(axis=0)).max() / 2 + 1e-3
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
@@ -53,7 +54,7 @@ def draw_hand(ax, hand_model, config, object_mesh=None, object_points=None, titl
         extent_points.append(np.asarray(object_points))
     if highlight is not None and len(highlight):
         ax.scatter(*np.asarray(highlight).T, c='k', s=4, depthshade=False)
-    _set_equal_axes(ax, np.concatenate(extent_points))
+    set_equal_axes(ax, np.concatenate(extent_points))
     ax.set_xlabel('x')
     ax.set_ylabel('y')
     ax.set_zlabel('z')

@@ -1,0 +1,127 @@
+"""Training data: the grasp dataset's canonical poses with each grasp's object cloud rotated by R^T.
+
+Reads ``dexgrasp_dataset.dataset.load_dataset`` (validated ``valid`` grasps by default). Development runs
+may add unvalidated shards (``include_unvalidated``) or even the grasps that failed the geometric
+pre-filter (``raw_unfiltered``); both flags end up in the checkpoint's ``data`` record.
+"""
+from dataclasses import dataclass
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dexgrasp_dataset.dataset import DATASET_VERSION, INDEX_NAME, load_dataset, read_index
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_specs import hand_spec, HAND_NAMES
+from dexgrasp_hands.objects import load_object, multidex_split, sample_object_cloud
+
+from .config import TrainConfig
+from .hand_cloud import hand_model
+from .model.pointnet import fps_order
+
+
+@dataclass
+class TrainingData:
+    """Arrays (N, ...) of canonical grasps and the FPS-ordered cloud (P, 3) of every object."""
+
+    h: np.ndarray                  # (N, 27) canonical (R^T t, theta, 0...)
+    mask: np.ndarray               # (N, 27)
+    hand_class: np.ndarray         # (N,)
+    rotation: np.ndarray           # (N, 3, 3) base rotation R in the object frame
+    object_index: np.ndarray       # (N,) into object_names / object_clouds
+    object_names: list
+    object_clouds: np.ndarray      # (n_objects, P, 3), centred object frame, FPS order
+    info: dict                     # what data this is (goes into the checkpoint)
+
+    def __len__(self) -> int:
+        """Return the number of grasps."""
+        return len(self.h)
+
+    def batch(self, index: np.ndarray, device='cpu') -> dict:
+        """Return a training batch: canonical h, mask, class and the object cloud rotated by R^T."""
+        rotation = torch.as_tensor(self.rotation[index], dtype=torch.float32)
+        clouds = torch.as_tensor(self.object_clouds[self.object_index[index]], dtype=torch.float32)
+        return {
+            'h': torch.as_tensor(self.h[index], dtype=torch.float32).to(device),
+            'mask': torch.as_tensor(self.mask[index], dtype=torch.float32).to(device),
+            'hand_class': torch.as_tensor(self.hand_class[index], dtype=torch.long).to(device),
+            'object_points': torch.einsum('bji,bnj->bni', rotation, clouds).to(device),
+        }
+
+
+def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:
+    """Return the centred cloud (n_points, 3) of a named object, in FPS order (2x oversampled, then FPS)."""
+    cloud = sample_object_cloud(load_object(name).mesh, 2 * n_points, seed).points
+    return cloud[fps_order(cloud, n_points)].astype(np.float32)
+
+
+def _raw_grasp_sets(root: Path, hands, objects) -> list:
+    """Every grasp of every shard, validated or not, pre-filter passed or not (development only)."""
+    sets = []
+    for shard in read_index(root)['shards']:
+        if (hands and shard['hand'] not in hands) or (objects and shard['object'] not in objects):
+            continue
+        sets.append(GraspSet.load(root / shard['file']))
+    return sets
+
+
+def build_training_data(grasp_sets_or_dataset, n_object_points: int, cloud_seed: int = 0,
+                        info: dict | None = None) -> TrainingData:
+    """Assemble TrainingData from a ``GraspDataset`` or a list of GraspSets."""
+    if isinstance(grasp_sets_or_dataset, list):
+        parts = {key: [] for key in ('h', 'mask', 'hand_class', 'rotation', 'names')}
+        for grasps in grasp_sets_or_dataset:
+            if len(grasps) == 0:
+                continue
+            model = hand_model(grasps.hand)
+            as64 = dict(dtype=torch.float64)
+            h = model.canonical_h(torch.as_tensor(grasps.rotation, **as64),
+                                  torch.as_tensor(grasps.translation, **as64),
+                                  torch.as_tensor(grasps.theta, **as64)).numpy()
+            parts['h'].append(h)
+            parts['mask'].append(np.broadcast_to(model.mask.numpy(), h.shape))
+            parts['hand_class'].append(np.full(len(h), model.class_id))
+            parts['rotation'].append(grasps.rotation)
+            parts['names'].append(np.full(len(h), grasps.object_name))
+        if not parts['h']:
+            raise ValueError('no grasps to train on')
+        h, mask, hand_class, rotation, names = (np.concatenate(parts[k]) for k in
+                                                ('h', 'mask', 'hand_class', 'rotation', 'names'))
+    else:
+        ds = grasp_sets_or_dataset
+        h, mask, hand_class, rotation, names = ds.h, ds.mask, ds.hand_class, ds.rotation, ds.object_names
+    if len(h) == 0:
+        raise ValueError('no grasps to train on')
+    object_names = sorted(set(names.tolist()))
+    clouds = np.stack([object_cloud(name, n_object_points, cloud_seed) for name in object_names])
+    lookup = {name: i for i, name in enumerate(object_names)}
+    info = dict(info or {})
+    info['n_grasps'] = int(len(h))
+    info['grasps_per_hand'] = {HAND_NAMES[c]: int((hand_class == c).sum()) for c in np.unique(hand_class)}
+    info['objects'] = object_names
+    return TrainingData(np.asarray(h, np.float32), np.asarray(mask, np.float32), np.asarray(hand_class),
+                        np.asarray(rotation, np.float32), np.array([lookup[n] for n in names.tolist()]),
+                        object_names, clouds, info)
+
+
+def load_training_data(config: TrainConfig, n_object_points: int) -> TrainingData:
+    """Load the dataset the way ``config`` says, with a record of what was loaded."""
+    root = Path(config.data_root)
+    hands = {hand_spec(h).name for h in config.hands} or None
+    objects = set(config.objects) or set(multidex_split()['train'])
+    index_bytes = (root / INDEX_NAME).read_bytes()
+    info = {'data_root': str(root.resolve()), 'dataset_version': DATASET_VERSION,
+            'index_sha256': hashlib.sha256(index_bytes).hexdigest(),
+            'include_unvalidated': config.include_unvalidated, 'raw_unfiltered': config.raw_unfiltered,
+            'validated': not (config.include_unvalidated or config.raw_unfiltered)}
+    if config.raw_unfiltered:
+        source = _raw_grasp_sets(root, hands, objects)
+        info['selection'] = 'every synthesized grasp (unvalidated, geometric pre-filter ignored)'
+    else:
+        source = load_dataset(root, hands=hands, objects=objects,
+                              include_unvalidated=config.include_unvalidated)
+        info['selection'] = ('valid grasps of validated shards' if not config.include_unvalidated
+                             else 'valid grasps of validated shards + candidate_ok grasps of '
+                             'unvalidated ones')
+    return build_training_data(source, n_object_points, config.object_cloud_seed, info)

@@ -1,0 +1,1 @@
+"""Networks only: point-cloud encoders, the conditional denoiser and the pose normalizer."""

@@ -1,0 +1,125 @@
+"""MultiHandDiffuser: denoiser + noise scheduler + normalizer; exposes ``compute_loss`` and ``predict``.
+
+Frames: the network works in the object frame rotated by R^-1 (``HandModel.canonical_h``): the hand's base
+rotation is the identity there. ``compute_loss`` gets batches already in that frame (the dataset rotates
+the object cloud by R^T per grasp); ``predict`` draws a random rotation R per grasp, rotates the object
+cloud by R^T, denoises h = (t', theta) and returns the grasp rotated back: (R, R t', theta).
+"""
+import torch
+from torch import nn
+
+from dexgrasp_hands.hand_specs import hand_spec
+
+from .config import SamplerConfig
+from .hand_cloud import HandCloudBank
+from .model.denoiser import MultiHandDenoiser
+from .model.normalizer import PoseNormalizer
+from .scheduler import NoiseScheduler
+
+SAMPLER_KINDS = ('ddim', 'ddpm')
+
+
+def random_rotations(n: int, generator: torch.Generator | None = None, dtype=torch.float32) -> torch.Tensor:
+    """Return uniform random rotation matrices (n, 3, 3) (normalized Gaussian quaternions), by generator."""
+    q = torch.randn(n, 4, generator=generator, dtype=torch.float64)
+    q = q / q.norm(dim=1, keepdim=True)
+    w, x, y, z = q.unbind(1)
+    rotation = torch.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], dim=1).view(n, 3, 3)
+    return rotation.to(dtype)
+
+
+def rotate_into_grasp_frame(object_points: torch.Tensor, rotation: torch.Tensor) -> torch.Tensor:
+    """Object points (N, 3) or (B, N, 3) expressed in the frame rotated by R (B, 3, 3): R^T p."""
+    if object_points.dim() == 2:
+        return torch.einsum('bji,nj->bni', rotation, object_points)
+    return torch.einsum('bji,bnj->bni', rotation, object_points)
+
+
+class MultiHandDiffuser(nn.Module):
+    """The policy: ``compute_loss(batch)`` for training, ``predict(obs)`` for sampling."""
+
+    def __init__(self, config: SamplerConfig, normalizer: PoseNormalizer | None = None):
+        """Build the network; the normalizer comes fitted (training) or from a state_dict (loading)."""
+        super().__init__()
+        self.config = config
+        self.network = MultiHandDenoiser(config.model)
+        self.normalizer = normalizer if normalizer is not None else PoseNormalizer()
+        self.scheduler = NoiseScheduler(config.diffusion)
+        self.hand_clouds = HandCloudBank(config.model.hand_points)
+        self.loss_generator = None      # the training loop sets a seeded torch.Generator here
+
+    def forward(self, batch: dict) -> torch.Tensor:
+        """Return ``compute_loss`` (so DistributedDataParallel can wrap the policy)."""
+        return self.compute_loss(batch, self.loss_generator)
+
+    def _hand_points(self, x_t: torch.Tensor, hand_class: torch.Tensor):
+        if not self.config.model.use_hand_cloud:
+            return None
+        h = self.normalizer.clamp(self.normalizer.denormalize(x_t, hand_class), hand_class)
+        return self.hand_clouds.points(h, hand_class)
+
+    def compute_loss(self, batch: dict, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Masked L1 noise-prediction loss, mean over real entries: sum |M (eps_hat - eps)| / sum M.
+
+        batch: ``h`` (B, 27) canonical poses (metres, radians), ``mask`` (B, 27), ``hand_class`` (B,),
+        ``object_points`` (B, N, 3) in the same rotated frame, FPS order. Padded entries of ``h`` play no
+        role.
+        """
+        mask, hand_class = batch['mask'], batch['hand_class']
+        x0 = self.normalizer.normalize(batch['h'], hand_class)
+        device = x0.device
+        timesteps = torch.randint(0, self.scheduler.n_steps, (len(x0),), generator=generator).to(device)
+        noise = torch.randn(x0.shape, generator=generator).to(device) * mask
+        x_t = self.scheduler.add_noise(x0, noise, timesteps) * mask
+        object_tokens = self.network.encode_object(batch['object_points'])
+        hand_points = self._hand_points(x_t, hand_class)
+        eps = self.network(x_t, timesteps, mask, hand_class, object_tokens, hand_points)
+        return (mask * (eps - noise).abs()).sum() / mask.sum()
+
+    @torch.no_grad()
+    def predict(self, obs: dict) -> dict:
+        """Sample grasps for one object cloud and one hand.
+
+        obs: ``object_points`` (N, 3) centred, FPS order, metres; ``hand`` (name); ``num_grasps``;
+        optional ``sampler`` ('ddim' | 'ddpm', default 'ddim'), ``steps`` (DDIM steps, default 10),
+        ``generator`` (torch.Generator on the CPU, for determinism), ``rotation`` (n, 3, 3) to use
+        instead of random ones. Returns ``rotation`` (n, 3, 3), ``translation`` (n, 3), ``theta`` (n, dof)
+        in the object frame, ``h_canonical`` (n, 27) and ``hand``.
+        """
+        spec = hand_spec(obs['hand'])
+        kind = obs.get('sampler', 'ddim')
+        if kind not in SAMPLER_KINDS:
+            raise ValueError(f'sampler {kind!r}; expected one of {list(SAMPLER_KINDS)}')
+        n = int(obs['num_grasps'])
+        generator = obs.get('generator')
+        device = self.normalizer.joint_mask.device
+        rotation = obs.get('rotation')
+        if rotation is None:
+            rotation = random_rotations(n, generator)
+        rotation = rotation.to(device=device, dtype=torch.float32)
+        hand_class = torch.full((n,), spec.class_id, dtype=torch.long, device=device)
+        mask = self.normalizer.joint_mask[hand_class]
+        object_points = torch.as_tensor(obs['object_points'], dtype=torch.float32, device=device)
+        object_tokens = self.network.encode_object(rotate_into_grasp_frame(object_points, rotation))
+        x = torch.randn((n, mask.shape[1]), generator=generator).to(device) * mask
+        if kind == 'ddpm':
+            for t in range(self.scheduler.n_steps - 1, -1, -1):
+                eps = self._eps(x, t, mask, hand_class, object_tokens)
+                x = self.scheduler.ddpm_step(eps, t, x, generator) * mask
+        else:
+            timesteps = self.scheduler.ddim_timesteps(int(obs.get('steps', 10)))
+            for t, t_previous in zip(timesteps, timesteps[1:] + [-1]):
+                eps = self._eps(x, t, mask, hand_class, object_tokens)
+                x = self.scheduler.ddim_step(eps, t, t_previous, x) * mask
+        h = self.normalizer.clamp(self.normalizer.denormalize(x, hand_class), hand_class)
+        dof = int(mask[0].sum().item()) - 3
+        translation = torch.einsum('bij,bj->bi', rotation, h[:, :3])
+        return {'hand': spec.name, 'rotation': rotation, 'translation': translation, 'theta': h[:, 3:3 + dof],
+                'h_canonical': h}
+
+    def _eps(self, x, t: int, mask, hand_class, object_tokens):
+        timesteps = torch.full((len(x),), t, dtype=torch.long, device=x.device)
+        return self.network(x, timesteps, mask, hand_class, object_tokens, self._hand_points(x, hand_class))

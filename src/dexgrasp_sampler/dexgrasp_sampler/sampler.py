@@ -1,0 +1,108 @@
+"""GraspSampler: a checkpoint turned into ``sample(cloud in any frame) -> GraspSet in that frame``.
+
+The input cloud (any size, any frame) is downsampled by farthest-point sampling to the model's cloud
+size and centred on its bounding-box centre (the training objects' frame convention); the grasps are
+sampled there and moved back by the same offset, so they come out in the input frame.
+"""
+from dataclasses import dataclass
+from pathlib import Path
+import time
+
+import numpy as np
+import torch
+
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_specs import hand_spec
+
+from .hand_cloud import hand_model
+from .model.pointnet import fps_order
+from .policy import SAMPLER_KINDS
+from .workspace import load_policy
+
+MAX_GRASPS = 1024
+
+
+class SampleRequestError(ValueError):
+    """A request the sampler refuses; the message says what was expected."""
+
+
+def default_checkpoint() -> Path:
+    """Return the shipped checkpoint: share/dexgrasp_sampler/checkpoints/ when installed, else the source."""
+    name = 'fullset_dev.pt'
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory('dexgrasp_sampler')) / 'checkpoints' / name
+        if installed.exists():
+            return installed
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / 'checkpoints' / name
+
+
+def prepare_cloud(points: np.ndarray, n_points: int):
+    """Return (FPS-downsampled cloud (n_points, 3) centred, centre (3,)) of points (N, 3) in any frame."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        raise SampleRequestError('cloud has 0 points; need at least 1')
+    if not np.isfinite(points).all():
+        raise SampleRequestError('cloud has NaN or inf coordinates')
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2
+    centred = points - centre
+    return centred[fps_order(centred, n_points)].astype(np.float32), centre
+
+
+@dataclass
+class SampleResult:
+    """Grasps in the input frame and how long sampling took."""
+
+    grasps: GraspSet
+    elapsed_s: float
+    pregrasp_theta: np.ndarray
+
+
+class GraspSampler:
+    """Loads a checkpoint once, then samples grasps for any hand it was trained with."""
+
+    def __init__(self, checkpoint=None, device: str = 'cpu'):
+        """Load the checkpoint (EMA weights) on ``device``."""
+        self.checkpoint = Path(checkpoint) if checkpoint else default_checkpoint()
+        self.device = torch.device(device)
+        self.policy, state = load_policy(self.checkpoint, self.device)
+        self.config = self.policy.config
+        self.data_info = state.get('data', {})
+        self.hands = sorted(self.data_info.get('grasps_per_hand', {}).keys())
+
+    def check_request(self, hand: str, num_grasps: int, sampler: str, steps: int) -> str:
+        """Return the canonical hand name, or raise SampleRequestError saying what is wrong."""
+        try:
+            name = hand_spec(hand).name
+        except ValueError as error:
+            raise SampleRequestError(str(error)) from error
+        if self.hands and name not in self.hands:
+            raise SampleRequestError(f'checkpoint {self.checkpoint.name} was trained on {self.hands}, '
+                                     f'not {name}')
+        if not 1 <= int(num_grasps) <= MAX_GRASPS:
+            raise SampleRequestError(f'num_grasps is {num_grasps}; expected 1 to {MAX_GRASPS}')
+        if sampler not in SAMPLER_KINDS:
+            raise SampleRequestError(f'sampler {sampler!r}; expected one of {list(SAMPLER_KINDS)}')
+        if sampler == 'ddim' and not 1 <= int(steps) <= self.config.diffusion.n_steps:
+            raise SampleRequestError(f'steps is {steps}; expected 1 to T = {self.config.diffusion.n_steps}')
+        return name
+
+    def sample(self, points: np.ndarray, hand: str, num_grasps: int, sampler: str = 'ddim', steps: int = 10,
+               seed: int | None = None, object_name: str = '', frame_id: str = '',
+               cloud_size: int | None = None) -> SampleResult:
+        """Sample ``num_grasps`` grasps for a cloud (N, 3) in any frame; grasps come back in that frame."""
+        started = time.perf_counter()
+        name = self.check_request(hand, num_grasps, sampler, steps)
+        cloud, centre = prepare_cloud(points, cloud_size or self.config.model.object_points)
+        generator = torch.Generator()
+        generator.manual_seed(int(seed) if seed is not None and seed >= 0 else int(torch.seed() % 2 ** 62))
+        out = self.policy.predict({'object_points': cloud, 'hand': name, 'num_grasps': int(num_grasps),
+                                   'sampler': sampler, 'steps': int(steps), 'generator': generator})
+        rotation = out['rotation'].double().cpu().numpy()
+        translation = out['translation'].double().cpu().numpy() + centre
+        theta = out['theta'].double().cpu()
+        pregrasp = hand_model(name).pregrasp_theta(theta.float()).double().numpy()
+        grasps = GraspSet(name, rotation, translation, theta.numpy(), object_name, frame_id)
+        return SampleResult(grasps, time.perf_counter() - started, pregrasp)

@@ -1,0 +1,143 @@
+"""sampler_node: MultiHandDiffuser behind the ``SampleGrasps`` service and a topic mode.
+
+Service ``/dexgrasp/sample_grasps`` (dexgrasp_msgs/SampleGrasps). Topic mode: object clouds on
+``/dexgrasp/object_cloud`` (sensor QoS) -> GraspArray on ``/dexgrasp/sampled_grasps`` (reliable). Grasps
+come back in the cloud's frame, stamped with its header. Bad requests get ``success = false`` and a message;
+the node keeps serving.
+"""
+import time
+
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+
+from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
+from dexgrasp_hands.grasp_msgs import grasp_set_to_msg
+from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from dexgrasp_msgs.msg import GraspArray
+from dexgrasp_msgs.srv import SampleGrasps
+from sensor_msgs.msg import PointCloud2
+
+from .policy import SAMPLER_KINDS
+from .sampler import default_checkpoint, GraspSampler, MAX_GRASPS, SampleRequestError
+
+SERVICE = '/dexgrasp/sample_grasps'
+CLOUD_TOPIC = '/dexgrasp/object_cloud'
+GRASPS_TOPIC = '/dexgrasp/sampled_grasps'
+
+
+def _descriptor(text: str, kind: int, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, type=kind, read_only=read_only)
+
+
+class SamplerNode(Node):
+    """Converts clouds to arrays, calls GraspSampler, converts grasps back."""
+
+    def __init__(self):
+        """Declare parameters, load the checkpoint, create the service and topics."""
+        super().__init__('dexgrasp_sampler')
+        P = ParameterType
+        self.declare_parameter('checkpoint', str(default_checkpoint()),
+                               _descriptor('MultiHandDiffuser checkpoint (.pt); read at start',
+                                           P.PARAMETER_STRING, read_only=True))
+        self.declare_parameter('device', 'cpu', _descriptor("torch device ('cpu', 'cuda'); read at start",
+                                                            P.PARAMETER_STRING, read_only=True))
+        self.declare_parameter('hand', 'allegro', _descriptor(f'default hand, one of {list(HAND_NAMES)}',
+                                                              P.PARAMETER_STRING))
+        self.declare_parameter('num_grasps', 16, _descriptor(f'default grasps per request, 1..{MAX_GRASPS}',
+                                                             P.PARAMETER_INTEGER))
+        self.declare_parameter('steps', 10, _descriptor('DDIM steps (sampler ddim)', P.PARAMETER_INTEGER))
+        self.declare_parameter('sampler', 'ddim',
+                               _descriptor(f'one of {list(SAMPLER_KINDS)}', P.PARAMETER_STRING))
+        self.declare_parameter('seed', -1,
+                               _descriptor('seed for topic mode; negative: random', P.PARAMETER_INTEGER))
+        self.declare_parameter('cloud_size', 0,
+                               _descriptor('points kept (FPS) from the input cloud, 64..8192; '
+                                           "0: the checkpoint's training size", P.PARAMETER_INTEGER))
+        self.sampler = GraspSampler(self.get_parameter('checkpoint').value,
+                                    self.get_parameter('device').value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        group = MutuallyExclusiveCallbackGroup()        # one sampling at a time: the CPU is the limit
+        self.service = self.create_service(SampleGrasps, SERVICE, self._on_sample, callback_group=group)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.publisher = self.create_publisher(GraspArray, GRASPS_TOPIC, reliable)
+        self.subscription = self.create_subscription(PointCloud2, CLOUD_TOPIC, self._on_cloud,
+                                                     qos_profile_sensor_data, callback_group=group)
+        self.get_logger().info(f'ready: {SERVICE}, {CLOUD_TOPIC} -> {GRASPS_TOPIC}; checkpoint '
+                               f'{self.sampler.checkpoint} (hands {self.sampler.hands})')
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            value = parameter.value
+            reason = None
+            if parameter.name == 'hand':
+                try:
+                    self.sampler.check_request(value, 1, 'ddpm', 1)
+                except SampleRequestError as error:
+                    reason = str(error)
+            elif parameter.name == 'num_grasps' and not 1 <= value <= MAX_GRASPS:
+                reason = f'num_grasps must be 1..{MAX_GRASPS}, got {value}'
+            elif parameter.name == 'steps' and not 1 <= value <= self.sampler.config.diffusion.n_steps:
+                reason = f'steps must be 1..{self.sampler.config.diffusion.n_steps}, got {value}'
+            elif parameter.name == 'sampler' and value not in SAMPLER_KINDS:
+                reason = f'sampler must be one of {list(SAMPLER_KINDS)}, got {value!r}'
+            elif parameter.name == 'cloud_size' and value != 0 and not 64 <= value <= 8192:
+                reason = f'cloud_size must be 0 or 64..8192, got {value}'
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _sample(self, cloud: PointCloud2, hand: str, num_grasps: int, seed: int, request_id: str):
+        points = cloud_to_xyz(cloud, CloudCheck(min_points=16))
+        result = self.sampler.sample(points, hand, num_grasps, self.get_parameter('sampler').value,
+                                     self.get_parameter('steps').value, seed, frame_id=cloud.header.frame_id,
+                                     cloud_size=self.get_parameter('cloud_size').value or None)
+        class_id = hand_spec(result.grasps.hand).class_id
+        joint_names = self.sampler.policy.hand_clouds.model(class_id).joint_names
+        return grasp_set_to_msg(result.grasps, joint_names, cloud.header, request_id, result.pregrasp_theta)
+
+    def _on_sample(self, request, response):
+        started = time.perf_counter()
+        hand = request.hand or self.get_parameter('hand').value
+        num_grasps = request.num_grasps or self.get_parameter('num_grasps').value
+        try:
+            response.grasps = self._sample(request.cloud, hand, num_grasps, request.seed, request.request_id)
+            response.success = True
+            response.message = f'{len(response.grasps.grasps)} {hand} grasps'
+        except (CloudError, SampleRequestError) as error:
+            response.success = False
+            response.message = str(error)
+            response.grasps = GraspArray(header=request.cloud.header, request_id=request.request_id)
+            self.get_logger().warning(f'request {request.request_id!r} refused: {error}')
+        response.elapsed_s = time.perf_counter() - started
+        return response
+
+    def _on_cloud(self, cloud: PointCloud2) -> None:
+        try:
+            grasps = self._sample(cloud, self.get_parameter('hand').value,
+                                  self.get_parameter('num_grasps').value,
+                                  self.get_parameter('seed').value, '')
+        except (CloudError, SampleRequestError) as error:
+            self.get_logger().warning(f'cloud on {CLOUD_TOPIC} refused: {error}')
+            return
+        self.publisher.publish(grasps)
+
+
+def main(args=None) -> None:
+    """Spin the node (ros2/demos style)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SamplerNode()
+        executor = MultiThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

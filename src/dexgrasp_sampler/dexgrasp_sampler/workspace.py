@@ -1,0 +1,244 @@
+r"""``train_sampler``: train MultiHandDiffuser (one ablation config), with checkpoints, resume, logs, EMA.
+
+Examples::
+
+    train_sampler --ablation fullset --data-root src/dexgrasp_dataset/data --out out/sampler/fullset
+    torchrun --nproc_per_node 2 -m dexgrasp_sampler.workspace --ablation fullset ...   # DDP (gloo on CPU)
+
+The output folder holds ``latest.pt`` (state_dict, EMA, optimizer, config, data record; ``--resume``
+continues from it), ``ckpt_<iteration>.pt`` every ``--checkpoint-every``, ``train_log.csv``,
+``loss_curve.png`` and ``final_ema.pt`` (EMA weights + config + data record: what gets shipped).
+"""
+import argparse
+import copy
+import csv
+from dataclasses import replace
+import os
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+from .config import ABLATIONS, ablation_config, DiffusionConfig, ModelConfig, SamplerConfig, TrainConfig
+from .dataset import load_training_data, TrainingData
+from .hand_cloud import hand_model
+from .model.normalizer import PoseNormalizer
+from .policy import MultiHandDiffuser
+
+CHECKPOINT_FORMAT = 'dexgrasp_sampler_checkpoint'
+CHECKPOINT_VERSION = 1
+
+
+def fitted_normalizer(data: TrainingData) -> PoseNormalizer:
+    """Return a normalizer with the joint limits of the hands in ``data`` and its translation box."""
+    from dexgrasp_hands.hand_specs import HAND_NAMES
+    normalizer = PoseNormalizer()
+    for class_id in np.unique(data.hand_class):
+        model = hand_model(HAND_NAMES[int(class_id)])
+        normalizer.set_hand(model.class_id, model.lower, model.upper, model.mask)
+    normalizer.fit_translation(torch.as_tensor(data.h[:, :3]))
+    return normalizer
+
+
+def save_checkpoint(path, policy, config: SamplerConfig, data_info: dict, ema=None, optimizer=None,
+                    iteration: int = 0, extra: dict | None = None) -> Path:
+    """Write a checkpoint (atomically): state_dict(s) + config + data record."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {'format': CHECKPOINT_FORMAT, 'version': CHECKPOINT_VERSION, 'config': config.to_dict(),
+             'data': data_info, 'iteration': iteration, 'model': policy.state_dict()}
+    if ema is not None:
+        state['ema'] = ema.state_dict()
+    if optimizer is not None:
+        state['optimizer'] = optimizer.state_dict()
+    state.update(extra or {})
+    temporary = path.with_suffix('.tmp')
+    torch.save(state, temporary)
+    os.replace(temporary, path)
+    return path
+
+
+def load_policy(path, device='cpu', use_ema: bool = True):
+    """Return (policy in eval mode, checkpoint dict) from a checkpoint; EMA weights when present."""
+    state = torch.load(path, map_location=device, weights_only=False)
+    if state.get('format') != CHECKPOINT_FORMAT or state.get('version') != CHECKPOINT_VERSION:
+        raise ValueError(f'{path}: not a {CHECKPOINT_FORMAT} version {CHECKPOINT_VERSION} file')
+    policy = MultiHandDiffuser(SamplerConfig.from_dict(state['config'])).to(device)
+    policy.load_state_dict(state['ema'] if use_ema and 'ema' in state else state['model'])
+    return policy.eval(), state
+
+
+def _ema_update(ema, model, decay: float) -> None:
+    with torch.no_grad():
+        for ema_p, p in zip(ema.parameters(), model.parameters()):
+            ema_p.mul_(decay).add_(p.detach(), alpha=1 - decay)
+
+
+def _plot_loss(csv_path: Path, png_path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = list(csv.DictReader(csv_path.open()))
+    if not rows:
+        return
+    figure, ax = plt.subplots(figsize=(6, 4))
+    ax.plot([int(r['iteration']) for r in rows], [float(r['loss']) for r in rows], label='loss (window mean)')
+    ax.set_xlabel('iteration')
+    ax.set_ylabel('masked L1 noise loss')
+    ax.set_yscale('log')
+    ax.grid(alpha=0.3)
+    ax.legend()
+    figure.tight_layout()
+    figure.savefig(png_path, dpi=100)
+    plt.close(figure)
+
+
+def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
+          data: TrainingData | None = None, progress: bool = True) -> dict:
+    """Run training; returns {'losses': [...], 'final': path}. Under torchrun every rank runs this."""
+    distributed = int(os.environ.get('WORLD_SIZE', '1')) > 1
+    if distributed and not dist.is_initialized():
+        dist.init_process_group('nccl' if str(device).startswith('cuda') else 'gloo')
+    rank = dist.get_rank() if distributed else 0
+    world = dist.get_world_size() if distributed else 1
+    if str(device).startswith('cuda') and distributed:
+        device = f'cuda:{int(os.environ.get("LOCAL_RANK", 0))}'
+    out_dir = Path(out_dir)
+    tc = config.train
+    torch.manual_seed(tc.seed)
+    data = data if data is not None else load_training_data(tc, config.model.object_points)
+    policy = MultiHandDiffuser(config, fitted_normalizer(data)).to(device)
+    ema = copy.deepcopy(policy).requires_grad_(False)
+    optimizer = torch.optim.Adam(policy.network.parameters(), lr=tc.lr)
+    start = 0
+    latest = out_dir / 'latest.pt'
+    if resume and latest.exists():
+        state = torch.load(latest, map_location=device, weights_only=False)
+        policy.load_state_dict(state['model'])
+        ema.load_state_dict(state['ema'])
+        optimizer.load_state_dict(state['optimizer'])
+        start = int(state['iteration'])
+    model = torch.nn.parallel.DistributedDataParallel(policy) if distributed else policy
+    rng = np.random.default_rng([tc.seed, rank, start])
+    generator = torch.Generator().manual_seed(tc.seed * 1000 + rank * 7919 + start)
+    csv_path = out_dir / 'train_log.csv'
+    if rank == 0:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if not (resume and csv_path.exists()):
+            csv_path.write_text('iteration,loss,lr,seconds,world_size\n')
+    per_rank = max(1, tc.batch_size // world)
+    losses, window = [], []
+    started = time.perf_counter()
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+        bar = tqdm(total=tc.n_iterations, initial=start, unit='it', desc=f'train {config.ablation}')
+    extra = {'hardware': _hardware(device), 'world_size': world}
+    for iteration in range(start + 1, tc.n_iterations + 1):
+        index = rng.integers(0, len(data), per_rank)
+        policy.loss_generator = generator
+        loss = model(data.batch(index, device))        # through the DDP wrapper: gradients all-reduced
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        _ema_update(ema.network, policy.network, tc.ema_decay if iteration > 50 else 0.0)
+        value = float(loss.detach())
+        losses.append(value)
+        window.append(value)
+        if bar is not None:
+            bar.update()
+            bar.set_postfix(loss=f'{value:.4f}')
+        if rank == 0 and (iteration % tc.log_every == 0 or iteration == tc.n_iterations):
+            with csv_path.open('a') as f:
+                seconds = time.perf_counter() - started
+                f.write(f'{iteration},{np.mean(window):.6f},{tc.lr},{seconds:.1f},{world}\n')
+            window = []
+        if rank == 0 and (iteration % tc.checkpoint_every == 0 or iteration == tc.n_iterations):
+            save_checkpoint(latest, policy, config, data.info, ema, optimizer, iteration, extra)
+            if iteration % tc.checkpoint_every == 0:
+                save_checkpoint(out_dir / f'ckpt_{iteration:06d}.pt', policy, config, data.info, ema,
+                                optimizer, iteration, extra)
+            _plot_loss(csv_path, out_dir / 'loss_curve.png')
+    if bar is not None:
+        bar.close()
+    final = out_dir / 'final_ema.pt'
+    if rank == 0:
+        # shipped form: EMA weights as the model, no optimizer
+        save_checkpoint(final, ema, config, data.info, iteration=tc.n_iterations,
+                        extra=dict(extra, train_seconds=time.perf_counter() - started))
+        _plot_loss(csv_path, out_dir / 'loss_curve.png')
+    if distributed:
+        dist.barrier()
+    return {'losses': losses, 'final': final, 'rank': rank, 'world_size': world, 'policy': policy}
+
+
+def _hardware(device) -> str:
+    if str(device).startswith('cuda') and torch.cuda.is_available():
+        return torch.cuda.get_device_name(0)
+    import platform
+    return f'cpu ({platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads)'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command's argument parser."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--ablation', default='fullset', choices=ABLATIONS)
+    parser.add_argument('--data-root', default=TrainConfig.data_root)
+    parser.add_argument('--hands', nargs='*', default=[], help='hands to train on (default: all in the data)')
+    parser.add_argument('--objects', nargs='*', default=[], help='objects (default: MultiDex training split)')
+    parser.add_argument('--include-unvalidated', action='store_true', help='development only')
+    parser.add_argument('--raw-unfiltered', action='store_true', help='development only: every grasp')
+    parser.add_argument('--iterations', type=int, default=TrainConfig.n_iterations)
+    parser.add_argument('--batch-size', type=int, default=TrainConfig.batch_size)
+    parser.add_argument('--lr', type=float, default=TrainConfig.lr)
+    parser.add_argument('--ema-decay', type=float, default=TrainConfig.ema_decay)
+    parser.add_argument('--seed', type=int, default=TrainConfig.seed)
+    parser.add_argument('--checkpoint-every', type=int, default=TrainConfig.checkpoint_every)
+    parser.add_argument('--diffusion-steps', type=int, default=DiffusionConfig.n_steps,
+                        help='T (100/500/1000)')
+    parser.add_argument('--schedule', default=DiffusionConfig.schedule, choices=('cosine', 'linear'))
+    parser.add_argument('--width', type=int, default=ModelConfig.width)
+    parser.add_argument('--layers', type=int, default=ModelConfig.n_layers)
+    parser.add_argument('--device', default='cpu', help="'cpu' (default) or 'cuda'")
+    parser.add_argument('--threads', type=int, default=1, help='torch threads per process on the CPU')
+    parser.add_argument('--out', type=Path, default=Path('out/sampler/train'))
+    parser.add_argument('--resume', action='store_true', help='continue from <out>/latest.pt')
+    return parser
+
+
+def config_from_args(args) -> SamplerConfig:
+    """Return the SamplerConfig the command line describes."""
+    train_config = TrainConfig(data_root=args.data_root, hands=tuple(args.hands), objects=tuple(args.objects),
+                               include_unvalidated=args.include_unvalidated,
+                               raw_unfiltered=args.raw_unfiltered, lr=args.lr, batch_size=args.batch_size,
+                               n_iterations=args.iterations, ema_decay=args.ema_decay, seed=args.seed,
+                               checkpoint_every=args.checkpoint_every)
+    model = replace(ModelConfig(), width=args.width, n_layers=args.layers)
+    diffusion = DiffusionConfig(n_steps=args.diffusion_steps, schedule=args.schedule)
+    return ablation_config(args.ablation, model, diffusion, train_config)
+
+
+def main(argv=None) -> int:
+    """Train from the command line."""
+    args = build_parser().parse_args(argv)
+    torch.set_num_threads(args.threads)
+    try:
+        config = config_from_args(args)
+    except ValueError as error:
+        print(error, file=sys.stderr)
+        return 2
+    result = train(config, args.out, args.device, args.resume)
+    if result['rank'] == 0:
+        print(f"final loss {np.mean(result['losses'][-25:]) if result['losses'] else float('nan'):.4f}; "
+              f"wrote {result['final']}", file=sys.stderr)
+    if dist.is_initialized():
+        dist.destroy_process_group()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

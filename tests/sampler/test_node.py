@@ -1,0 +1,96 @@
+"""sampler_node over real DDS: the installed executable as a subprocess, a client in this process."""
+import os
+from pathlib import Path
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+EXECUTABLE = ROOT / 'install' / 'dexgrasp_sampler' / 'lib' / 'dexgrasp_sampler' / 'sampler_node'
+DOMAIN_ID = '64'
+
+
+@pytest.fixture(scope='module')
+def node_client(trained):
+    """Start sampler_node on the tiny checkpoint; yield (rclpy node, client); stop it afterwards."""
+    if not EXECUTABLE.exists():
+        pytest.fail(f'{EXECUTABLE} missing: colcon build --packages-select dexgrasp_sampler first')
+    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, OMP_NUM_THREADS='1')
+    process = subprocess.Popen([str(EXECUTABLE), '--ros-args', '-p', f'checkpoint:={trained["final"]}',
+                                '-p', 'hand:=barrett', '-p', 'steps:=4'], env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
+    import rclpy
+    from dexgrasp_msgs.srv import SampleGrasps
+    rclpy.init()
+    node = rclpy.create_node('sampler_test_client')
+    client = node.create_client(SampleGrasps, '/dexgrasp/sample_grasps')
+    try:
+        deadline = time.monotonic() + 60
+        while not client.wait_for_service(timeout_sec=0.5):
+            if process.poll() is not None or time.monotonic() > deadline:
+                process.kill()
+                pytest.fail(f'sampler_node did not come up:\n{process.communicate()[0]}')
+        yield node, client
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+
+
+def _call(node, client, cloud, hand='', num_grasps=0, seed=5):
+    import rclpy
+    from dexgrasp_msgs.srv import SampleGrasps
+    request = SampleGrasps.Request(request_id='r1', cloud=cloud, hand=hand, num_grasps=num_grasps, seed=seed)
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=60)
+    assert future.done(), 'no answer from sampler_node'
+    return future.result()
+
+
+def _cloud(points, frame='camera_link'):
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    from std_msgs.msg import Header
+    header = Header(frame_id=frame)
+    header.stamp.sec, header.stamp.nanosec = 1234, 5678
+    return xyz_to_cloud(points, header)
+
+
+def test_good_request_is_answered_in_the_input_frame(node_client, tiny_data):
+    from dexgrasp_sampler.hand_cloud import hand_model
+    node, client = node_client
+    points = tiny_data.object_clouds[0] + np.array([0.4, 0.1, 0.8], np.float32)
+    response = _call(node, client, _cloud(points), hand='ezgripper', num_grasps=3)
+    assert response.success, response.message
+    grasps = response.grasps
+    assert grasps.header.frame_id == 'camera_link' and grasps.header.stamp.sec == 1234
+    assert grasps.request_id == 'r1' and len(grasps.grasps) == 3
+    names = hand_model('ezgripper').joint_names
+    for grasp in grasps.grasps:
+        assert grasp.hand_name == 'ezgripper' and grasp.hand_class == 0
+        assert list(grasp.posture.name) == names
+        assert grasp.pose.header.frame_id == 'camera_link'
+    default = _call(node, client, _cloud(points))              # the node's default hand and count
+    assert default.success and default.grasps.grasps[0].hand_name == 'barrett'
+    assert len(default.grasps.grasps) == 16
+
+
+def test_bad_requests_are_refused_and_the_node_keeps_serving(node_client, tiny_data):
+    node, client = node_client
+    points = tiny_data.object_clouds[0]
+    bad = [(_cloud(points), 'no_such_hand', 2, 'no_such_hand'),
+           (_cloud(points), 'allegro', 2, 'trained on'),
+           (_cloud(np.zeros((0, 3))), 'barrett', 2, '0 points'),
+           (_cloud(np.full((100, 3), np.nan)), 'barrett', 2, 'NaN'),
+           (_cloud(points), 'barrett', 100000, 'num_grasps')]
+    for cloud, hand, count, words in bad:
+        response = _call(node, client, cloud, hand=hand, num_grasps=count)
+        assert not response.success
+        assert words in response.message, response.message
+    assert _call(node, client, _cloud(points), hand='barrett', num_grasps=1).success
