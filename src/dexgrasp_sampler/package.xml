@@ -13,6 +13,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>dexgrasp_msgs</exec_depend>
   <exec_depend>dexgrasp_hands</exec_depend>
+  <exec_depend>dexgrasp_physics</exec_depend>
   <exec_depend>dexgrasp_dataset</exec_depend>
 
   <export>

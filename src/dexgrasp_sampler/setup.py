@@ -26,6 +26,7 @@ setup(
             'sample_grasps = dexgrasp_sampler.cli:main',
             'benchmark_sampler = dexgrasp_sampler.benchmark:main',
             'train_sampler = dexgrasp_sampler.workspace:main',
+            'evaluate_sampler = dexgrasp_sampler.evaluation:main',
         ],
     },
 )

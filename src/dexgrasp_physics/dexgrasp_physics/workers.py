@@ -7,6 +7,7 @@ part (milliseconds per grasp, single-threaded) is spread over processes. Workers
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import os
+import signal
 
 import numpy as np
 
@@ -39,6 +40,8 @@ def simulate_chunk(hand: str, joint_names: tuple, pieces: ConvexPieces, params: 
 def _quiet_worker() -> None:
     # One MuJoCo thread per process is the point; keep BLAS/torch from spawning more.
     os.environ.setdefault('OMP_NUM_THREADS', '1')
+    # Ctrl-C (or SIGINT to the node's process group) is the node's to handle; the node then closes the pool.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class SimulationPool:

@@ -1,0 +1,252 @@
+"""evaluate_sampler: the paper's metrics for a grasp sampler on the 10 MultiDex test objects.
+
+For every (hand, test object) it samples N grasps (the sampler rotates the object randomly, as the paper
+does), judges them with the Physics Discriminator (paper protocol, refinement on) and reports per hand and
+as the mean over hands:
+
+* success rate: share of raw samples that pass the physics test, %;
+* diversity: standard deviation of the joint angles over the successful grasps (mean over joints), rad;
+* collision depth: maximum penetration of hand into object per successful grasp, averaged, mm;
+
+with bootstrap 95 % intervals (grasps resampled within each object), fixed seeds. Writes JSON, a Markdown
+table laid out like the paper's Table 1, and bar plots (PNG).
+"""
+from dataclasses import asdict, dataclass, field
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from dexgrasp_hands.objects import multidex_split
+
+PAPER_FULLSET = {'success_pct': 44.73, 'diversity_rad': 0.214, 'collision_mm': 15.41}
+
+
+@dataclass
+class ObjectResult:
+    """Raw per-(hand, object) outcome: which samples passed, their joint angles and penetration."""
+
+    hand: str
+    object_name: str
+    valid: np.ndarray            # (N,) bool
+    theta: np.ndarray            # (N, dof)
+    penetration_m: np.ndarray    # (N,)
+
+
+@dataclass
+class Metric:
+    """A value with its bootstrap 95 % interval."""
+
+    value: float
+    low: float
+    high: float
+
+
+@dataclass
+class HandMetrics:
+    """The three metrics of one hand (or of the mean over hands)."""
+
+    success_pct: Metric
+    diversity_rad: Metric
+    collision_mm: Metric
+    samples: int = 0
+    successes: int = 0
+
+
+@dataclass
+class EvaluationReport:
+    """Everything the table and the plots show, plus how it was made."""
+
+    model: str
+    per_hand: dict
+    mean: HandMetrics
+    settings: dict = field(default_factory=dict)
+
+
+def _metrics(results: list) -> tuple:
+    valid = np.concatenate([r.valid for r in results])
+    thetas = np.concatenate([r.theta[r.valid] for r in results]) if valid.any() else np.zeros((0, 1))
+    depth = np.concatenate([r.penetration_m[r.valid] for r in results]) if valid.any() else np.zeros(0)
+    success = 100.0 * valid.mean() if len(valid) else float('nan')
+    diversity = float(thetas.std(axis=0).mean()) if len(thetas) > 1 else float('nan')
+    collision = 1000.0 * float(depth.mean()) if len(depth) else float('nan')
+    return success, diversity, collision
+
+
+def _resample(results: list, rng: np.random.Generator) -> list:
+    resampled = []
+    for r in results:
+        index = rng.integers(0, len(r.valid), len(r.valid))
+        resampled.append(ObjectResult(r.hand, r.object_name, r.valid[index], r.theta[index],
+                                      r.penetration_m[index]))
+    return resampled
+
+
+def hand_metrics(results: list, bootstrap: int = 1000, seed: int = 0) -> HandMetrics:
+    """Metrics of one hand's results with bootstrap 95 % intervals."""
+    point = _metrics(results)
+    rng = np.random.default_rng(seed)
+    draws = np.array([_metrics(_resample(results, rng)) for _ in range(bootstrap)])
+    metrics = []
+    for k in range(3):
+        column = draws[:, k][np.isfinite(draws[:, k])]
+        low, high = (np.percentile(column, [2.5, 97.5]) if len(column) else (np.nan, np.nan))
+        metrics.append(Metric(float(point[k]), float(low), float(high)))
+    valid = np.concatenate([r.valid for r in results])
+    return HandMetrics(*metrics, samples=int(len(valid)), successes=int(valid.sum()))
+
+
+def mean_metrics(per_hand: dict) -> HandMetrics:
+    """Mean over hands of each metric (and of its interval ends, a conservative summary)."""
+    fields = ('success_pct', 'diversity_rad', 'collision_mm')
+    averaged = []
+    for name in fields:
+        values = [getattr(m, name) for m in per_hand.values()]
+        averaged.append(Metric(*(float(np.nanmean([getattr(v, part) for v in values]))
+                                 for part in ('value', 'low', 'high'))))
+    return HandMetrics(*averaged, samples=sum(m.samples for m in per_hand.values()),
+                       successes=sum(m.successes for m in per_hand.values()))
+
+
+def evaluate(sample, judge, hands=HAND_NAMES, objects=None, n_per_object: int = 64, seed: int = 0,
+             progress=None) -> list:
+    """Sample and judge ``n_per_object`` grasps per (hand, test object); return the ObjectResults.
+
+    ``sample(hand, object_name, n, seed) -> GraspSet`` in the object frame; ``judge(grasps, object_name)
+    -> GraspSet`` with extras ``valid`` and ``penetration_m``.
+    """
+    objects = objects or multidex_split()['test']
+    results = []
+    for h, hand in enumerate(hands):
+        for o, object_name in enumerate(objects):
+            grasps = sample(hand_spec(hand).name, object_name, n_per_object, seed + 1000 * h + o)
+            judged = judge(grasps, object_name)
+            results.append(ObjectResult(hand, object_name, np.asarray(judged.extras['valid'], dtype=bool),
+                                        np.asarray(judged.theta), np.asarray(judged.extras['penetration_m'])))
+            if progress:
+                progress(hand, object_name, results[-1])
+    return results
+
+
+def report(model: str, results: list, settings: dict, bootstrap: int = 1000) -> EvaluationReport:
+    """Aggregate ObjectResults into per-hand and mean metrics."""
+    per_hand = {}
+    for hand in dict.fromkeys(r.hand for r in results):
+        per_hand[hand] = hand_metrics([r for r in results if r.hand == hand], bootstrap)
+    return EvaluationReport(model, per_hand, mean_metrics(per_hand), settings)
+
+
+def markdown_table(reports: list) -> str:
+    """Rows like the paper's Table 1: per hand Succ. / Div. / Col., then the mean."""
+    hands = list(dict.fromkeys(h for r in reports for h in r.per_hand))
+    header = '| model | ' + ' | '.join(f'{hand_spec(h).display_name} Succ. % | Div. rad | Col. mm'
+                                       for h in hands) + ' | Mean Succ. % | Div. rad | Col. mm |'
+    rule = '|---' * (1 + 3 * (len(hands) + 1)) + '|'
+    rows = [header, rule]
+    for r in reports:
+        cells = []
+        for metrics in [r.per_hand[h] for h in hands] + [r.mean]:
+            cells += [f'{metrics.success_pct.value:.2f} [{metrics.success_pct.low:.1f}, '
+                      f'{metrics.success_pct.high:.1f}]', f'{metrics.diversity_rad.value:.3f}',
+                      f'{metrics.collision_mm.value:.2f}']
+        rows.append(f'| {r.model} | ' + ' | '.join(cells) + ' |')
+    rows.append('| paper fullset (Isaac Gym, MultiDex, no Robotiq-3F) | ' + ' | '.join(
+        ['–'] * 3 * len(hands)) + f' | {PAPER_FULLSET["success_pct"]} | {PAPER_FULLSET["diversity_rad"]} | '
+        f'{PAPER_FULLSET["collision_mm"]} |')
+    return '\n'.join(rows)
+
+
+def bar_plot(reports: list, path: Path) -> None:
+    """Three bar charts (success, diversity, collision) per hand and model, with the intervals."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    hands = list(dict.fromkeys(h for r in reports for h in r.per_hand)) + ['mean']
+    figure, axes = plt.subplots(1, 3, figsize=(15, 4))
+    width = 0.8 / max(1, len(reports))
+    for axis, (name, label) in zip(axes, (('success_pct', 'success rate (%)'),
+                                          ('diversity_rad', 'diversity (rad)'),
+                                          ('collision_mm', 'collision depth (mm)'))):
+        for i, r in enumerate(reports):
+            metrics = [r.per_hand.get(h, r.mean) if h != 'mean' else r.mean for h in hands]
+            values = np.array([getattr(m, name).value for m in metrics])
+            errors = np.array([[getattr(m, name).value - getattr(m, name).low,
+                                getattr(m, name).high - getattr(m, name).value] for m in metrics]).T
+            axis.bar(np.arange(len(hands)) + i * width, values, width, yerr=np.abs(errors), label=r.model,
+                     capsize=2)
+        axis.set_xticks(np.arange(len(hands)) + width * (len(reports) - 1) / 2)
+        axis.set_xticklabels([hand_spec(h).display_name if h != 'mean' else 'mean' for h in hands],
+                             rotation=30, fontsize=8)
+        axis.set_title(label)
+    axes[0].legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def save(reports: list, out_dir: Path) -> None:
+    """Write results.json, table.md and metrics.png."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / 'results.json').write_text(json.dumps([asdict(r) for r in reports], indent=2))
+    (out_dir / 'table.md').write_text(markdown_table(reports) + '\n')
+    bar_plot(reports, out_dir / 'metrics.png')
+
+
+def _sampler_from_checkpoint(checkpoint, kind: str, steps: int, points_per_object: int):
+    from dexgrasp_hands.objects import load_object, sample_object_cloud
+    from .sampler import GraspSampler
+    sampler = GraspSampler(checkpoint)
+    clouds = {}
+
+    def sample(hand, object_name, n, seed):
+        if object_name not in clouds:
+            mesh = load_object(object_name).mesh
+            clouds[object_name] = sample_object_cloud(mesh, points_per_object, 0).points
+        return sampler.sample(clouds[object_name], hand, n, kind, steps, seed, object_name).grasps
+    return sampler, sample
+
+
+def main(argv=None) -> int:
+    """Evaluate one checkpoint (or one per hand, for the baseline) and write JSON, Markdown and PNG."""
+    import argparse
+    import time
+    from tqdm import tqdm
+    from dexgrasp_physics import validate_grasp_set
+    parser = argparse.ArgumentParser(prog='evaluate_sampler', description=__doc__.split('\n')[0])
+    parser.add_argument('--checkpoint', default=None, help='default: the shipped checkpoint')
+    parser.add_argument('--name', default=None, help='row name in the table (default: checkpoint file)')
+    parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES))
+    parser.add_argument('--objects', nargs='+', default=None, help='default: the 10 MultiDex test objects')
+    parser.add_argument('--n', type=int, default=64, help='grasps per (hand, object)')
+    parser.add_argument('--sampler', default='ddim', choices=('ddim', 'ddpm'))
+    parser.add_argument('--steps', type=int, default=10, help='DDIM steps')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--bootstrap', type=int, default=1000)
+    parser.add_argument('--out', type=Path, default=Path('out/evaluation'))
+    args = parser.parse_args(argv)
+    sampler, sample = _sampler_from_checkpoint(args.checkpoint, args.sampler, args.steps, 2048)
+    hands = [h for h in args.hands if not sampler.hands or hand_spec(h).name in sampler.hands]
+    objects = args.objects or multidex_split()['test']
+    bar = tqdm(total=len(hands) * len(objects), unit='pair')
+
+    def progress(hand, object_name, result):
+        bar.set_postfix_str(f'{hand}/{object_name}: {int(result.valid.sum())}/{len(result.valid)} valid')
+        bar.update(1)
+    started = time.perf_counter()
+    results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
+    bar.close()
+    settings = {'checkpoint': str(sampler.checkpoint), 'sampler': args.sampler, 'steps': args.steps,
+                'n_per_object': args.n, 'objects': objects, 'seed': args.seed,
+                'protocol': 'paper (0.5 m/s^2, 2 cm, refinement on), MuJoCo',
+                'wall_s': round(time.perf_counter() - started, 1), 'data': sampler.data_info}
+    evaluation = report(args.name or sampler.checkpoint.stem, results, settings, args.bootstrap)
+    save([evaluation], args.out)
+    print(markdown_table([evaluation]))
+    print(f'wrote {args.out}/results.json, table.md, metrics.png')
+    return 0
+
+
+if __name__ == '__main__':
+    import sys
+    sys.exit(main())
