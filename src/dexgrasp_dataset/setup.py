@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'synthesize_grasps = dexgrasp_dataset.cli:main',
+            'dataset_report = dexgrasp_dataset.report:main',
         ],
     },
 )

@@ -1,0 +1,120 @@
+"""dataset_report: per-hand figures of a grasp dataset, as Markdown with PNG plots.
+
+For each hand: valid grasps per object, optimizer yield (valid / tried), valid grasps per CPU-hour, the
+paper's diversity (standard deviation of the joint angles over the valid grasps, mean over joints, rad) and
+the distribution of penetration depth of the valid grasps (physics measure, mm). Reads ``index.json`` and the
+shards; writes ``<out>/report.md`` and ``<out>/<hand>_penetration.png`` plus ``<out>/yield.png``.
+"""
+import argparse
+from collections import defaultdict
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from .dataset import read_index
+
+TARGET_PER_PAIR = 100
+
+
+def hand_summaries(root: Path) -> dict:
+    """Return {hand: {'objects': {name: [valid, tried]}, 'seconds', 'theta', 'penetration_m'}}.
+
+    Only validated shards count.
+    """
+    summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0]), 'seconds': 0.0, 'theta': [],
+                                     'penetration_m': []})
+    for shard in read_index(root)['shards']:
+        if not shard.get('validated'):
+            continue
+        summary = summaries[shard['hand']]
+        counts = summary['objects'][shard['object']]
+        counts[0] += int(shard['n_valid'])
+        counts[1] += int(shard['n_tried'])
+        summary['seconds'] += float(shard['seconds'])
+        grasps = GraspSet.load(root / shard['file'])
+        valid = np.asarray(grasps.extras['valid'], dtype=bool)
+        summary['theta'].append(grasps.theta[valid])
+        depth = grasps.extras.get('physics_penetration_m', grasps.extras.get('penetration_m'))
+        summary['penetration_m'].append(np.asarray(depth)[valid])
+    return summaries
+
+
+def _plots(summaries: dict, out: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    hands = [h for h in HAND_NAMES if h in summaries]
+    figure, axis = plt.subplots(figsize=(8, 3.5))
+    for i, hand in enumerate(hands):
+        objects = summaries[hand]['objects']
+        yields = [100.0 * v / max(1, t) for v, t in objects.values()]
+        axis.scatter(np.full(len(yields), i) + np.linspace(-0.2, 0.2, len(yields)), yields, s=12)
+    axis.set_xticks(range(len(hands)))
+    axis.set_xticklabels([hand_spec(h).display_name for h in hands])
+    axis.set_ylabel('valid / tried per object (%)')
+    axis.set_title('optimizer yield (paper physics protocol)')
+    figure.tight_layout()
+    figure.savefig(out / 'yield.png', dpi=110)
+    plt.close(figure)
+    for hand in hands:
+        depth_mm = 1000.0 * np.concatenate(summaries[hand]['penetration_m'])
+        figure, axis = plt.subplots(figsize=(5, 3))
+        axis.hist(depth_mm, bins=30, color='#1f77b4')
+        axis.set_xlabel('penetration depth of valid grasps (mm)')
+        axis.set_ylabel('grasps')
+        axis.set_title(hand_spec(hand).display_name)
+        figure.tight_layout()
+        figure.savefig(out / f'{hand}_penetration.png', dpi=110)
+        plt.close(figure)
+
+
+def markdown(summaries: dict, root: Path) -> str:
+    """Return the report's Markdown: one summary table, then per-hand object tables."""
+    lines = [f'# Grasp dataset report ({root})', '',
+             '| hand | objects | valid | tried | yield % | valid / CPU-h | diversity (rad) | '
+             'penetration median / p90 (mm) | pairs with >= 100 valid |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for hand in [h for h in HAND_NAMES if h in summaries]:
+        summary = summaries[hand]
+        valid = sum(v for v, _ in summary['objects'].values())
+        tried = sum(t for _, t in summary['objects'].values())
+        theta = np.concatenate(summary['theta'])
+        depth_mm = 1000.0 * np.concatenate(summary['penetration_m'])
+        diversity = float(theta.std(axis=0).mean()) if len(theta) > 1 else float('nan')
+        full = sum(v >= TARGET_PER_PAIR for v, _ in summary['objects'].values())
+        percentiles = np.percentile(depth_mm, [50, 90]) if len(depth_mm) else (np.nan, np.nan)
+        per_hour = valid / max(1e-9, summary['seconds']) * 3600
+        lines.append(f'| {hand_spec(hand).display_name} | {len(summary["objects"])} | {valid} | {tried} | '
+                     f'{100.0 * valid / max(1, tried):.1f} | {per_hour:.0f} | '
+                     f'{diversity:.3f} | {percentiles[0]:.1f} / {percentiles[1]:.1f} | {full} |')
+    lines += ['', '![yield](yield.png)', '']
+    for hand in [h for h in HAND_NAMES if h in summaries]:
+        lines += [f'## {hand_spec(hand).display_name}', '', '| object | valid | tried |', '|---|---|---|']
+        for name, (valid, tried) in sorted(summaries[hand]['objects'].items()):
+            lines.append(f'| {name} | {valid} | {tried} |')
+        lines += ['', f'![penetration]({hand}_penetration.png)', '']
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    """Write the report of a dataset root."""
+    parser = argparse.ArgumentParser(prog='dataset_report', description=__doc__.split('\n')[0])
+    parser.add_argument('--root', type=Path, default=Path('src/dexgrasp_dataset/data'))
+    parser.add_argument('--out', type=Path, default=Path('src/dexgrasp_dataset/reports'))
+    args = parser.parse_args(argv)
+    summaries = hand_summaries(args.root)
+    if not summaries:
+        print(f'dataset_report: no validated shards under {args.root}', file=sys.stderr)
+        return 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    _plots(summaries, args.out)
+    (args.out / 'report.md').write_text(markdown(summaries, args.root) + '\n')
+    print(f'wrote {args.out}/report.md')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
