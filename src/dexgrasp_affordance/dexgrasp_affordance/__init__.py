@@ -1,0 +1,1 @@
+"""Open-vocabulary affordance segmentation of object point clouds (OpenAD-style)."""

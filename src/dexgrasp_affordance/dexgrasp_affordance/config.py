@@ -1,0 +1,78 @@
+"""Typed configurations: data, model and training settings are data, kept in the checkpoint."""
+from dataclasses import asdict, dataclass, field, fields
+
+
+def _from_dict(cls, values: dict):
+    """Build dataclass ``cls`` from ``values``, ignoring keys it does not know (older checkpoints)."""
+    known = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in (values or {}).items() if k in known})
+
+
+@dataclass
+class ModelConfig:
+    """PointNet++ backbone and text-alignment head."""
+
+    num_points: int = 1024               # points the network sees per cloud
+    sa1_centers: int = 256
+    sa2_centers: int = 64
+    neighbours: int = 16                 # kNN group size of both set-abstraction levels
+    width: int = 32                      # channel multiplier of the backbone
+    embedding_dim: int = 384             # MiniLM sentence-embedding size
+    initial_temperature: float = 0.07    # OpenAD/CLIP start for the learned softmax temperature
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'ModelConfig':
+        """Return a config from a checkpoint's dict."""
+        return _from_dict(cls, values)
+
+
+@dataclass
+class DataConfig:
+    """Which objects and views make up the training and held-out sets."""
+
+    seed: int = 0
+    procedural_train: int = 3000         # procedural objects in the training pool
+    procedural_eval: int = 240           # held-out procedural objects (different seeds)
+    real_variants: int = 60              # augmented copies of each real training mesh
+    partial_fraction: float = 0.5        # share of single-view (depth camera) clouds
+    real_train: tuple = ('cup', 'bowl', 'pan', 'scissors', 'toothbrush', 'hammer', 'mug')
+    real_eval: tuple = ('knife', 'water_bottle', 'door_knob', 'flashlight', 'toothpaste')
+    random_rotation: bool = True         # SO(3) augmentation: real clouds come in any frame
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'DataConfig':
+        """Return a config from a checkpoint's dict."""
+        config = _from_dict(cls, values)
+        config.real_train = tuple(config.real_train)
+        config.real_eval = tuple(config.real_eval)
+        return config
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings of the training command."""
+
+    seed: int = 0
+    batch_size: int = 16
+    iterations: int = 3000
+    learning_rate: float = 3e-3
+    weight_decay: float = 1e-4
+    ema_decay: float = 0.995
+    checkpoint_every: int = 200
+    eval_every: int = 500
+    max_minutes: float = 0.0             # stop (after checkpointing) when the wall clock passes this; 0 = off
+    device: str = 'cpu'
+    model: ModelConfig = field(default_factory=ModelConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+
+    def to_dict(self) -> dict:
+        """Return a plain dict (for the checkpoint)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> 'TrainConfig':
+        """Return a config from a checkpoint's dict."""
+        config = _from_dict(cls, values)
+        config.model = ModelConfig.from_dict(values.get('model', {}))
+        config.data = DataConfig.from_dict(values.get('data', {}))
+        return config

@@ -1,0 +1,1 @@
+"""Training and evaluation data: procedural objects, rule-labelled ContactDB meshes, views."""

@@ -1,0 +1,212 @@
+"""Evaluate a checkpoint with OpenAD's metrics and write a Markdown report with pictures.
+
+Usage::
+
+    evaluate_affordance --checkpoint src/dexgrasp_affordance/checkpoints/openad_minilm.pt \
+        --out src/dexgrasp_affordance/reports
+
+Sets: held-out procedural objects (seeds disjoint from training) and held-out ContactDB meshes
+(never trained on), each as full shapes and as single-view partial clouds; the real training meshes
+are reported too, for reference. Label sets: the 19 training labels, and OpenAD's unseen synonyms
+in their place (ground truth unchanged). Metrics: mIoU over labels present, overall accuracy, mean
+class accuracy; plus a binary IoU per free-text phrase against the label it names.
+"""
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .checkpoint import default_checkpoint, load_checkpoint
+from .data.dataset import procedural_set, real_set
+from .labels import PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder, label_to_text
+from .metrics import confusion, scores_from_confusion
+from .segmenter import relative_scores
+from .train import predict_set
+
+
+def evaluation_sets(config, num_points: int, real_variants: int, procedural_count: int) -> dict:
+    """Return {name: CloudSet} for every (source, view) pair of the report."""
+    procedural = procedural_set(config.data, 'eval', procedural_count, num_points)
+    real_eval = real_set(config.data, config.data.real_eval, real_variants, num_points, 'eval')
+    real_train = real_set(config.data, config.data.real_train, max(2, real_variants // 2), num_points, 'eval')
+    sets = {}
+    for source, clouds in (('procedural (held-out)', procedural), ('ContactDB (held-out)', real_eval),
+                           ('ContactDB (training meshes)', real_train)):
+        for view, partial in (('full', False), ('partial', True)):
+            sets[(source, view)] = clouds.subset(clouds.partial == partial)
+    return sets
+
+
+def score_set(model, clouds, embeddings, device) -> tuple:
+    """Return (SegmentationScores, predictions) of one set under one label set."""
+    predicted = predict_set(model, clouds, embeddings, device)
+    matrix = confusion(predicted, clouds.labels, len(SEEN_LABELS))
+    return scores_from_confusion(matrix, SEEN_LABELS), predicted
+
+
+def _binary_iou(region: np.ndarray, truth: np.ndarray) -> float:
+    return 100.0 * float((region & truth).sum() / max((region | truth).sum(), 1))
+
+
+def phrase_scores(model, clouds, encoder, device, threshold: float) -> dict:
+    """Binary IoU of each phrase's region (slot of its nearest label) with its target label."""
+    import torch
+    label_embeddings = encoder.encode(SEEN_LABELS)
+    results = {}
+    for phrase, target in PHRASES.items():
+        target_index = SEEN_LABELS.index(target)
+        has_target = (clouds.labels == target_index).any(axis=1)
+        if not has_target.any():
+            continue
+        subset = clouds.subset(has_target)
+        phrase_embedding = encoder.encode([phrase])[0]
+        slot = int(np.argmax(label_embeddings @ phrase_embedding))
+        texts = [label_to_text(label) for label in SEEN_LABELS]
+        texts[slot] = phrase
+        embeddings = torch.as_tensor(encoder.encode(texts), device=device)
+        with torch.no_grad():
+            xyz = torch.as_tensor(subset.points, device=device)
+            probabilities = torch.softmax(model(xyz, embeddings), dim=-1)
+        probabilities = probabilities.cpu().numpy()
+        truth = subset.labels == target_index
+        with torch.no_grad():
+            nearest = model(xyz, torch.as_tensor(label_embeddings, device=device)).argmax(-1).cpu().numpy()
+        results[phrase] = {'target': target, 'slot': SEEN_LABELS[slot], 'clouds': int(len(subset)),
+                           'iou_nearest': _binary_iou(nearest == slot, truth),
+                           'iou_argmax': _binary_iou(probabilities.argmax(-1) == slot, truth),
+                           'iou_threshold': _binary_iou(relative_scores(probabilities, slot) >= threshold,
+                                                        truth)}
+    return results
+
+
+def _plot_per_class(per_class: dict, path: Path):
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    names = [label for label in SEEN_LABELS if label in per_class['seen']]
+    x = np.arange(len(names))
+    figure, axis = plt.subplots(figsize=(12, 4))
+    axis.bar(x - 0.2, [per_class['seen'][n] for n in names], 0.4, label='training labels')
+    axis.bar(x + 0.2, [per_class['unseen'].get(n, 0.0) for n in names], 0.4, label='unseen synonyms')
+    axis.set_xticks(x, [f'{n}\n({UNSEEN_SYNONYMS[SEEN_LABELS.index(n)]})' for n in names], fontsize=7)
+    axis.set_ylabel('IoU (%)')
+    axis.set_title('Per-label IoU, held-out procedural objects (full + partial)')
+    axis.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=80)
+    plt.close(figure)
+
+
+def _example_heatmaps(checkpoint: Path, device: str, path: Path):
+    """Heat maps of held-out ContactDB objects for a few texts, seen and unseen."""
+    from .data.real import sample_real
+    from .plotting import save_heatmap_grid
+    from .segmenter import AffordanceSegmenter
+    segmenter = AffordanceSegmenter(checkpoint, device=device)
+    rows = []
+    for name, text, mode in (('knife', 'cut', 'nearest'), ('knife', 'slice', 'open'),
+                             ('knife', 'hold it by the handle', 'nearest'),
+                             ('water_bottle', 'openable', 'nearest'),
+                             ('water_bottle', 'pour', 'open'), ('door_knob', 'unlock', 'open'),
+                             ('mug', 'hand it over', 'nearest'), ('mug', 'contain', 'nearest')):
+        points, _ = sample_real(name, 3000, np.random.default_rng(0))
+        result = segmenter.segment(points, text, text_mode=mode)
+        rows.append((points, result.scores,
+                     f'contactdb+{name}: "{text}" (text_mode {mode}, slot {result.match.best_label}, '
+                     f'sim {result.match.best_similarity:.2f})'))
+    save_heatmap_grid(rows, path)
+
+
+def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_variants: int = 10,
+                   procedural_count: int | None = None, threshold: float = 0.5,
+                   pictures: bool = True) -> dict:
+    """Evaluate and write ``out/evaluation.md`` (+ PNGs); return the numbers."""
+    started = time.time()
+    model, config, labels, cache, payload = load_checkpoint(checkpoint, device)
+    encoder = TextEncoder(cache=cache)
+    embeddings = {'seen': encoder.encode(SEEN_LABELS), 'unseen': encoder.encode(UNSEEN_SYNONYMS)}
+    count = procedural_count or config.data.procedural_eval
+    sets = evaluation_sets(config, config.model.num_points, real_variants, count)
+    rows, per_class = [], {}
+    for (source, view), clouds in sets.items():
+        for vocabulary, label_embeddings in embeddings.items():
+            scores, _ = score_set(model, clouds, label_embeddings, device)
+            rows.append({'objects': source, 'view': view, 'labels': vocabulary, 'clouds': len(clouds),
+                         'miou': scores.miou, 'acc': scores.accuracy, 'macc': scores.mean_class_accuracy,
+                         'classes': scores.classes_present})
+    procedural_all = [sets[('procedural (held-out)', v)] for v in ('full', 'partial')]
+    from .data.dataset import concatenate
+    procedural_all = concatenate(procedural_all)
+    for vocabulary, label_embeddings in embeddings.items():
+        per_class[vocabulary] = score_set(model, procedural_all, label_embeddings, device)[0].per_class_iou
+    phrases = phrase_scores(model, procedural_all, encoder, device, threshold)
+    out.mkdir(parents=True, exist_ok=True)
+    if pictures:
+        _plot_per_class(per_class, out / 'per_label_iou.png')
+        _example_heatmaps(checkpoint, device, out / 'heatmaps_contactdb.png')
+    report = _markdown(checkpoint, payload, config, rows, per_class, phrases, time.time() - started, pictures,
+                       threshold)
+    (out / 'evaluation.md').write_text(report)
+    return {'rows': rows, 'per_class': per_class, 'phrases': phrases}
+
+
+def _markdown(checkpoint, payload, config, rows, per_class, phrases, seconds, pictures, threshold) -> str:
+    lines = ['# Affordance segmentation: evaluation', '',
+             f'Checkpoint `{Path(checkpoint).name}` (step {payload.get("step", "?")}, '
+             f'{config.model.num_points} points, width {config.model.width}); '
+             f'held-out ContactDB objects: {", ".join(config.data.real_eval)}; '
+             f'training meshes: {", ".join(config.data.real_train)}. '
+             'Metrics in percent, averaged over the labels present in each set; clouds randomly rotated '
+             '(SO(3)) and normalized to the unit sphere. Regenerate with `evaluate_affordance`.', '',
+             '| objects | view | labels | clouds | labels present | mIoU | Acc | mAcc |',
+             '|---|---|---|---:|---:|---:|---:|---:|']
+    for row in rows:
+        lines.append(f'| {row["objects"]} | {row["view"]} | {row["labels"]} | {row["clouds"]} '
+                     f'| {row["classes"]} '
+                     f'| {row["miou"]:.1f} | {row["acc"]:.1f} | {row["macc"]:.1f} |')
+    lines += ['', '## Per-label IoU, held-out procedural objects (full + partial)', '',
+              '| label | IoU | unseen synonym | IoU |', '|---|---:|---|---:|']
+    for label in SEEN_LABELS:
+        if label in per_class['seen']:
+            synonym = UNSEEN_SYNONYMS[SEEN_LABELS.index(label)]
+            lines.append(f'| {label} | {per_class["seen"][label]:.1f} | {synonym} | '
+                         f'{per_class["unseen"].get(label, 0.0):.1f} |')
+    lines += ['', '## Free-text phrases (held-out procedural clouds that have the target label)', '',
+              'Columns 5-6: the phrase\'s own embedding in the slot of its nearest label (text_mode open); '
+              'column 7: the nearest label itself (text_mode nearest, the node default).', '',
+              f'| phrase | target label | slot taken | clouds | IoU (arg-max) '
+              f'| IoU (node score >= {threshold}) | IoU, text_mode nearest |',
+              '|---|---|---|---:|---:|---:|---:|']
+    for phrase, result in phrases.items():
+        lines.append(f'| "{phrase}" | {result["target"]} | {result["slot"]} | {result["clouds"]} '
+                     f'| {result["iou_argmax"]:.1f} | {result["iou_threshold"]:.1f} '
+                     f'| {result["iou_nearest"]:.1f} |')
+    if pictures:
+        lines += ['', '![per-label IoU](per_label_iou.png)', '',
+                  '![ContactDB heat maps](heatmaps_contactdb.png)']
+    lines += ['', f'Evaluation took {seconds:.0f} s on the CPU.', '']
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    """Entry point of ``evaluate_affordance``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--checkpoint', type=Path, default=None, help='default: the shipped checkpoint')
+    parser.add_argument('--out', type=Path, default=Path('src/dexgrasp_affordance/reports'))
+    parser.add_argument('--device', default='cpu')
+    parser.add_argument('--real-variants', type=int, default=10, help='rotations/views per held-out mesh')
+    parser.add_argument('--procedural', type=int, default=None, help='held-out procedural objects')
+    parser.add_argument('--no-pictures', action='store_true')
+    args = parser.parse_args(argv)
+    result = run_evaluation(args.checkpoint or default_checkpoint(), args.out, args.device,
+                            args.real_variants,
+                            args.procedural, pictures=not args.no_pictures)
+    for row in result['rows']:
+        print(f'{row["objects"]:28s} {row["view"]:8s} {row["labels"]:7s} mIoU {row["miou"]:5.1f} '
+              f'Acc {row["acc"]:5.1f} mAcc {row["macc"]:5.1f}')
+    print(f'report: {args.out / "evaluation.md"}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,130 @@
+"""Inference: score every point of an object cloud for a free-text affordance.
+
+The network sees ``cloud_size`` points of the normalized cloud; scores go back to every input
+point through its nearest network point. A free text takes the slot of its closest training label
+and competes, in the per-point softmax, with the other training labels (``none`` included). Two
+ways to fill the slot (``text_mode``):
+
+* ``open``: the text's own MiniLM embedding (OpenAD's open-vocabulary scoring; what the evaluation's
+  unseen-synonym rows measure);
+* ``nearest``: the closest training label's embedding; the text only chooses the label. With
+  MiniLM this is the more reliable of the two for phrases ("hold it by the handle" -> grasp), whose
+  own embeddings lose to near-synonyms such as "wrap grasp" (see reports/evaluation.md).
+
+The score of a point is its softmax probability for the text divided by the probability of the
+point's most likely label: 1 where the text is the arg-max label (OpenAD's per-point labelling,
+the region the paper keeps as P_aff), 0.5 where it is half as likely as the best. Raw 19-way
+probabilities are small even where a label wins (0.2-0.4), so a fixed threshold on them would
+give empty regions; the ratio keeps ``score >= threshold`` consistent with the arg-max.
+"""
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from .checkpoint import default_checkpoint, load_checkpoint
+from .data.views import normalize_cloud
+from .labels import LabelMatch, TextEncoder, label_to_text, nearest_labels
+
+MIN_POINTS = 16
+TEXT_MODES = ('nearest', 'open')
+
+
+class SegmentationError(ValueError):
+    """Input the segmenter refuses (empty text, too few or non-finite points); says what is wrong."""
+
+
+@dataclass
+class AffordanceResult:
+    """Per-point scores for one text, the label slot it took and how well it matched."""
+
+    scores: np.ndarray        # (N,) float32 in [0, 1]: p(text) / max_label p(label), one per input point
+    match: LabelMatch         # training labels closest to the text, best first
+    threshold: float
+    probabilities: np.ndarray = None  # (N,) raw softmax probability of the text
+
+    @property
+    def region(self) -> np.ndarray:
+        """Return the boolean mask of points at or above the threshold (P_aff of the paper)."""
+        return self.scores >= self.threshold
+
+
+class AffordanceSegmenter:
+    """A loaded checkpoint plus the text encoder; thread-safe for one call at a time per instance."""
+
+    def __init__(self, checkpoint: Path | str | None = None, device: str = 'cpu',
+                 cloud_size: int | None = None, seed: int = 0):
+        """Load ``checkpoint`` (default: the shipped one) onto ``device``."""
+        self.checkpoint = Path(checkpoint) if checkpoint else default_checkpoint()
+        self.device = device
+        self.model, self.config, self.labels, cache, _ = load_checkpoint(self.checkpoint, device)
+        self.encoder = TextEncoder(device='cpu', cache=cache)
+        self.label_embeddings = self.encoder.encode(self.labels)
+        self.cloud_size = int(cloud_size or self.config.model.num_points)
+        self.seed = seed
+
+    def match(self, text: str, top_k: int = 3) -> LabelMatch:
+        """Return the training labels nearest to ``text`` with their cosine similarities."""
+        embedding = self.encoder.encode([text])[0]
+        return nearest_labels(embedding, self.label_embeddings, self.labels, text=text, top_k=top_k)
+
+    def _network_cloud(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=np.float32)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise SegmentationError(f'cloud has shape {points.shape}; expected (N, 3)')
+        if len(points) < MIN_POINTS:
+            raise SegmentationError(f'cloud has {len(points)} points; need at least {MIN_POINTS}')
+        if not np.isfinite(points).all():
+            bad = int((~np.isfinite(points).all(axis=1)).sum())
+            raise SegmentationError(f'cloud has {bad} of {len(points)} points with NaN or inf coordinates')
+        # A fixed seed: the same cloud always gives the same scores.
+        rng = np.random.default_rng(self.seed)
+        index = rng.choice(len(points), self.cloud_size, replace=len(points) < self.cloud_size)
+        return points[index]
+
+    @torch.no_grad()
+    def probabilities(self, points: np.ndarray, label_texts) -> tuple:
+        """Return (network points in the input frame, (M, L) softmax over ``label_texts``)."""
+        sampled = self._network_cloud(points)
+        normalized, _, _ = normalize_cloud(sampled)
+        embeddings = torch.as_tensor(self.encoder.encode(label_texts), device=self.device)
+        xyz = torch.as_tensor(normalized, device=self.device).unsqueeze(0)
+        logits = self.model(xyz, embeddings)[0]
+        return sampled, torch.softmax(logits, dim=-1).cpu().numpy()
+
+    def predict_labels(self, points: np.ndarray, label_texts) -> np.ndarray:
+        """Return the arg-max label index (into ``label_texts``) for every input point."""
+        sampled, probabilities = self.probabilities(points, label_texts)
+        return _to_input_points(points, sampled, probabilities.argmax(axis=1))
+
+    def segment(self, points: np.ndarray, text: str, threshold: float = 0.5,
+                text_mode: str = 'nearest') -> AffordanceResult:
+        """Score every input point for ``text``; raise SegmentationError on unusable input."""
+        text = (text or '').strip()
+        if not text:
+            raise SegmentationError('text is empty; give an affordance such as "grasp" or "pour"')
+        if text_mode not in TEXT_MODES:
+            raise SegmentationError(f'text_mode {text_mode!r}; expected one of {TEXT_MODES}')
+        match = self.match(text)
+        slot = self.labels.index(match.best_label)
+        label_texts = [label_to_text(label) for label in self.labels]
+        if text_mode == 'open':
+            label_texts[slot] = text
+        sampled, probabilities = self.probabilities(points, label_texts)
+        relative = relative_scores(probabilities, slot)
+        return AffordanceResult(scores=_to_input_points(points, sampled, relative).astype(np.float32),
+                                match=match, threshold=threshold,
+                                probabilities=_to_input_points(points, sampled, probabilities[:, slot]))
+
+
+def relative_scores(probabilities: np.ndarray, slot: int) -> np.ndarray:
+    """Return p(slot) / max_label p(label) per point: 1 exactly where ``slot`` is the arg-max."""
+    return probabilities[..., slot] / np.maximum(probabilities.max(axis=-1), 1e-12)
+
+
+def _to_input_points(points: np.ndarray, sampled: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Give each input point the value of its nearest network point."""
+    _, nearest = cKDTree(sampled).query(np.asarray(points, dtype=np.float32), k=1)
+    return values[nearest]
