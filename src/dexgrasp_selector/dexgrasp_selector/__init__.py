@@ -1,0 +1,1 @@
+"""Functional Discriminator (contact region vs affordance region) and the planning node."""

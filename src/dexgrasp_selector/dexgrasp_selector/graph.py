@@ -1,0 +1,213 @@
+"""run_graph: start the four DexGrasp nodes as separate processes, ask for one functional grasp, stop them.
+
+The nodes are the installed executables (``<prefix>/lib/<package>/<node>``, exactly what ``ros2 run``
+starts); on a full ROS 2 install the same graph comes up with ``ros2 launch dexgrasp_selector
+dexgrasp.launch.py``. Example::
+
+    run_graph --affordance pour --hand allegro --out out/plan.png
+"""
+import argparse
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+import numpy as np
+
+NODES = (('dexgrasp_sampler', 'sampler_node'), ('dexgrasp_physics', 'physics_node'),
+         ('dexgrasp_affordance', 'affordance_node'), ('dexgrasp_selector', 'selector_node'))
+SERVICES = ('/dexgrasp/sample_grasps', '/dexgrasp/validate_grasps', '/dexgrasp/segment_affordance',
+            '/dexgrasp/plan_functional_grasp')
+
+
+def node_executable(package: str, executable: str) -> Path:
+    """Return where ``ros2 run package executable`` would look, or raise naming what is missing."""
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is missing: build the workspace (scripts/bootstrap.sh)')
+    return path
+
+
+def example_cloud_path() -> Path:
+    """Return the shipped example cloud: a procedural mug (our own object, not third-party data)."""
+    return Path(get_package_share_directory('dexgrasp_selector')) / 'examples' / 'mug.npz'
+
+
+@dataclass
+class Graph:
+    """The running node processes."""
+
+    processes: list
+
+    @classmethod
+    def start(cls, log_dir: Path, extra_args: dict | None = None) -> 'Graph':
+        """Start every node with its output in ``log_dir/<node>.log``."""
+        log_dir.mkdir(parents=True, exist_ok=True)
+        processes = []
+        for package, executable in NODES:
+            arguments = [str(node_executable(package, executable))] + (extra_args or {}).get(executable, [])
+            log = open(log_dir / f'{executable}.log', 'w')
+            processes.append((executable, subprocess.Popen(arguments, stdout=log, stderr=subprocess.STDOUT,
+                                                           start_new_session=True), log))
+        return cls(processes)
+
+    def dead(self) -> list:
+        """Names of nodes that exited."""
+        return [name for name, process, _ in self.processes if process.poll() is not None]
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """SIGINT every node (rclpy shuts down cleanly on it), then SIGKILL whatever is left."""
+        for _, process, _ in self.processes:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for _, process, log in self.processes:
+            try:
+                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+            log.close()
+
+
+def wait_for_services(node, services, timeout_s: float, graph: Graph) -> None:
+    """Block until every service has a server, or raise naming the missing ones."""
+    import rclpy
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        known = {name for name, _ in node.get_service_names_and_types()}
+        missing = [service for service in services if service not in known]
+        if not missing:
+            return
+        if graph.dead():
+            raise RuntimeError(f'node(s) exited during start-up: {graph.dead()} (see their logs)')
+        rclpy.spin_once(node, timeout_sec=0.2)
+    raise TimeoutError(f'services not up after {timeout_s:.0f} s: {missing}')
+
+
+def plan_once(node, cloud_points: np.ndarray, frame_id: str, affordance: str, hand: str, candidates: int,
+              seed: int, timeout_s: float):
+    """Call /dexgrasp/plan_functional_grasp once and return the response."""
+    import rclpy
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    client = node.create_client(PlanFunctionalGrasp, '/dexgrasp/plan_functional_grasp')
+    header = Header(frame_id=frame_id, stamp=node.get_clock().now().to_msg())
+    request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(cloud_points, header), affordance=affordance,
+                                          hand=hand, num_candidates=candidates, seed=seed)
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    if not future.done():
+        raise TimeoutError(f'no answer from /dexgrasp/plan_functional_grasp within {timeout_s:.0f} s')
+    return future.result()
+
+
+def describe(response) -> str:
+    """Human-readable summary of a plan response."""
+    if not response.success:
+        return f'plan failed: {response.message}'
+    best = response.best_grasp
+    pose = best.pose.pose
+    joints = ', '.join(f'{n}={p:.2f}' for n, p in zip(best.posture.name, best.posture.position))
+    quality = best.quality
+    timings = ', '.join(f'{t.stage} {t.seconds:.2f} s' for t in response.timings)
+    return '\n'.join([
+        f'{response.message}',
+        f'hand {best.hand_name} (class {best.hand_class}) in frame {best.pose.header.frame_id!r}',
+        f'position [m]: {pose.position.x:.3f} {pose.position.y:.3f} {pose.position.z:.3f}; '
+        f'orientation (xyzw): {pose.orientation.x:.3f} {pose.orientation.y:.3f} {pose.orientation.z:.3f} '
+        f'{pose.orientation.w:.3f}',
+        f'joints [rad]: {joints}',
+        f'physics: valid={quality.physics_valid} max displacement '
+        f'{max(quality.displacement_m, default=0) * 1000:.1f} mm, '
+        f'penetration {quality.max_penetration_m * 1000:.1f} mm',
+        f'function: affordance distance {quality.affordance_distance_m * 1000:.1f} mm, '
+        f'{quality.contact_points} contact points, score {quality.score:.3f}',
+        f'{len(response.candidates.grasps)} valid candidates; timings: {timings}',
+    ])
+
+
+def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
+    """PNG: the affordance heat map beside the chosen grasp with its contact region."""
+    import torch
+    from dexgrasp_hands import render
+    from dexgrasp_hands.cloud_msgs import cloud_to_fields
+    from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
+    from dexgrasp_hands.hand_model import HandModel
+    from dexgrasp_msgs.msg import GraspArray
+    model = HandModel(response.best_grasp.hand_name, n_surface_points=512)
+    grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
+    config = model.config_from_pose(*(torch.as_tensor(a, dtype=torch.float32)
+                                      for a in (grasps.rotation, grasps.translation, grasps.theta)))
+    fields = cloud_to_fields(response.affordance_map.cloud)
+    scores = np.asarray(fields['score'])
+    figure, (heat_axis, grasp_axis) = render.new_figure(2, panel_size=5.0)
+    map_points = np.stack([fields['x'], fields['y'], fields['z']], axis=-1)
+    heat_axis.scatter(*map_points.T, c=scores, cmap='coolwarm', vmin=0, vmax=1, s=3)
+    render.set_equal_axes(heat_axis, map_points)
+    heat_axis.set_title(f'affordance "{response.affordance_map.label}" (threshold '
+                        f'{response.affordance_map.threshold:.2f})', fontsize=9)
+    region = map_points[scores >= response.affordance_map.threshold]
+    render.draw_hand(grasp_axis, model, config, object_points=cloud_points, highlight=region,
+                     show_points=False,
+                     title=f'best grasp: {model.spec.display_name} (black: affordance region), distance '
+                           f'{response.best_grasp.quality.affordance_distance_m * 1000:.1f} mm')
+    render.save_figure(figure, path)
+
+
+def parse_args(argv=None):
+    """Parse the command line."""
+    parser = argparse.ArgumentParser(prog='run_graph', description=__doc__.split('\n')[0])
+    parser.add_argument('--affordance', default='pour')
+    parser.add_argument('--hand', default='allegro')
+    parser.add_argument('--candidates', type=int, default=64)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--cloud', type=Path, help='an .npz with "points" (N, 3); default: the shipped mug')
+    parser.add_argument('--frame', default='object', help='frame_id of the cloud')
+    parser.add_argument('--out', type=Path, default=Path('out/plan.png'))
+    parser.add_argument('--logs', type=Path, default=Path('out/graph_logs'))
+    parser.add_argument('--startup-timeout', type=float, default=120.0)
+    parser.add_argument('--plan-timeout', type=float, default=300.0)
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    """Start the graph, plan once, print and draw the result, stop the graph."""
+    args = parse_args(argv)
+    import rclpy
+    cloud_path = args.cloud or example_cloud_path()
+    cloud_points = np.load(cloud_path)['points'].astype(np.float32)
+    graph = Graph.start(args.logs)
+    rclpy.init()
+    node = rclpy.create_node('dexgrasp_run_graph')
+    try:
+        names = ', '.join(name for name, _, _ in graph.processes)
+        print(f'started {names}; logs in {args.logs}/', flush=True)
+        wait_for_services(node, SERVICES, args.startup_timeout, graph)
+        print(f'asking for a {args.hand} grasp of {cloud_path.name} ({len(cloud_points)} points) '
+              f'for {args.affordance!r}', flush=True)
+        response = plan_once(node, cloud_points, args.frame, args.affordance, args.hand, args.candidates,
+                             args.seed, args.plan_timeout)
+        print(describe(response))
+        if response.success:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            render_plan(response, cloud_points, args.out)
+            print(f'wrote {args.out}')
+        return 0 if response.success else 1
+    except (TimeoutError, RuntimeError, FileNotFoundError) as error:
+        print(f'run_graph: {error}', file=sys.stderr)
+        return 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        graph.stop()
+        print('graph stopped', flush=True)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

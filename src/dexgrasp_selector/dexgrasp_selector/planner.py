@@ -1,0 +1,239 @@
+"""The plan behind PlanFunctionalGrasp: sample and segment in parallel, validate, select.
+
+It talks to the three peer nodes only through ``call_async``; each wait is bounded by its stage's timeout
+and never blocks the executor (the node runs a MultiThreadedExecutor and these calls come from reentrant
+callback groups, so other threads deliver the responses). A missing or silent peer ends the plan with a
+message that names the stage and the service.
+"""
+from dataclasses import dataclass, field
+import threading
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+import torch
+from dexgrasp_msgs.msg import Grasp, GraspArray
+from dexgrasp_msgs.srv import SampleGrasps, SegmentAffordance, ValidateGrasps
+
+from dexgrasp_hands.cloud_msgs import cloud_to_fields, cloud_to_xyz, CloudError
+from dexgrasp_hands.grasp_msgs import GraspMessageError, msg_to_grasp_set
+from dexgrasp_hands.hand_model import HandModel
+from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
+from dexgrasp_hands.objects import estimate_normals
+from .selection import select_functional_grasp, SelectionConfig, SelectionError
+
+STAGES = ('sample', 'segment', 'validate', 'select')
+
+
+class PlanError(Exception):
+    """A plan that cannot finish; ``stage`` is where it stopped."""
+
+    def __init__(self, stage: str, message: str):
+        """Remember the stage with the message."""
+        super().__init__(f'{stage}: {message}')
+        self.stage = stage
+
+
+@dataclass
+class PlanSettings:
+    """Timeouts, limits and thresholds of a plan (node parameters)."""
+
+    default_hand: str = 'allegro'
+    default_candidates: int = 64
+    max_candidates: int = 1024
+    sample_timeout_s: float = 30.0
+    validate_timeout_s: float = 120.0
+    segment_timeout_s: float = 30.0
+    service_wait_s: float = 10.0            # DDS discovery of a peer can take seconds on a loaded machine
+    affordance_threshold: float = -1.0       # < 0: the threshold the affordance node reports
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
+
+
+@dataclass
+class PlanResult:
+    """What a successful plan returns (converted to the service response / action result by the node)."""
+
+    best: Grasp
+    candidates: GraspArray
+    affordance_map: object
+    timings: dict
+    message: str
+    contact_points: np.ndarray = None        # object points in the best grasp's contact region
+
+
+class Planner:
+    """Run plans against the peers' service clients; thread-safe, one plan per calling thread."""
+
+    def __init__(self, clients: dict, settings: PlanSettings, logger, renew_client=None):
+        """Take the sample/validate/segment clients (rclpy service clients) and the settings.
+
+        ``renew_client(stage)`` returns a fresh client for a stage; it replaces one whose peer stopped
+        answering, since a client that lost its server mid-request can keep sending into the void.
+        """
+        self.clients = clients
+        self.renew_client = renew_client
+        self.settings = settings
+        self.logger = logger
+        self._hand_models = {}
+        self._hand_lock = threading.Lock()
+
+    # ------------------------------------------------------------------ checks
+    def check_request(self, cloud, affordance: str, hand: str, num_candidates: int):
+        """Return (hand name, candidate count, points) or raise PlanError('request', ...)."""
+        if not affordance or not affordance.strip():
+            raise PlanError('request', 'affordance text is empty; say what the grasp is for, e.g. "pour"')
+        try:
+            hand_name = hand_spec(hand or self.settings.default_hand).name
+        except UnknownHand as error:
+            raise PlanError('request', str(error)) from error
+        count = num_candidates or self.settings.default_candidates
+        if not 1 <= count <= self.settings.max_candidates:
+            limit = self.settings.max_candidates
+            raise PlanError('request', f'num_candidates {count} is out of range 1..{limit} '
+                                       '(parameter max_candidates)')
+        try:
+            points = cloud_to_xyz(cloud)
+        except CloudError as error:
+            raise PlanError('request', f'object cloud: {error}') from error
+        return hand_name, count, points
+
+    # ------------------------------------------------------------------ the plan
+    def plan(self, request_id: str, cloud, mesh, affordance: str, hand: str, num_candidates: int, seed: int,
+             report=lambda stage, progress: None, cancelled=lambda: False) -> PlanResult:
+        """Run the whole plan; raise PlanError naming the stage that failed."""
+        hand_name, count, points = self.check_request(cloud, affordance, hand, num_candidates)
+        timings = {}
+        started = time.monotonic()
+        report('sample', 0.05)
+        sample_call = self._call('sample', SampleGrasps.Request(
+            request_id=request_id, cloud=cloud, hand=hand_name, num_grasps=count, seed=seed))
+        segment_call = self._call('segment', SegmentAffordance.Request(cloud=cloud, text=affordance))
+        sampled = self._wait(sample_call, self.settings.sample_timeout_s)
+        timings['sample'] = time.monotonic() - started
+        self._stop_if(cancelled)
+        report('validate', 0.35)
+        validate_started = time.monotonic()
+        validated = self._wait(self._call('validate', ValidateGrasps.Request(
+            cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s)
+        timings['validate'] = time.monotonic() - validate_started
+        self._stop_if(cancelled)
+        report('segment', 0.8)
+        segmented = self._wait(segment_call, self.settings.segment_timeout_s)
+        timings['segment'] = segment_call.done_at - started   # ran beside sampling, from the start
+        report('select', 0.9)
+        select_started = time.monotonic()
+        result = self._select(hand_name, points, validated.grasps, segmented.map, count)
+        timings['select'] = time.monotonic() - select_started
+        timings['total'] = time.monotonic() - started
+        result.timings = timings
+        return result
+
+    def _select(self, hand_name: str, points: np.ndarray, validated: GraspArray, affordance_map,
+                sampled_count: int) -> PlanResult:
+        valid = [g for g in validated.grasps if g.quality.physics_valid]
+        if not valid:
+            reasons = _count_reasons(validated.grasps)
+            raise PlanError('select', f'none of the {len(validated.grasps)} sampled grasps passed the '
+                                      f'physics test ({reasons})')
+        model = self._hand_model(hand_name)
+        try:
+            grasp_set = msg_to_grasp_set(GraspArray(header=validated.header, grasps=valid), model.joint_names)
+        except GraspMessageError as error:
+            raise PlanError('select', f'physics node returned unreadable grasps: {error}') from error
+        with torch.no_grad():
+            config = model.config_from_pose(torch.as_tensor(grasp_set.rotation, dtype=torch.float32),
+                                            torch.as_tensor(grasp_set.translation, dtype=torch.float32),
+                                            torch.as_tensor(grasp_set.theta, dtype=torch.float32))
+            hand_points = model.surface_cloud(config).points.numpy()
+        scores = _scores_on(points, affordance_map)
+        threshold = self.settings.affordance_threshold
+        threshold = affordance_map.threshold if threshold < 0 else threshold
+        try:
+            selection = select_functional_grasp(points, estimate_normals(points), scores, threshold,
+                                                hand_points, self.settings.selection)
+        except SelectionError as error:
+            raise PlanError('select', str(error)) from error
+        ranked = GraspArray(header=validated.header, request_id=validated.request_id)
+        for rank, k in enumerate(selection.order):
+            grasp = valid[k]
+            distance = float(np.sqrt(selection.chamfer_m2[k]))
+            grasp.quality.affordance_checked = True
+            grasp.quality.affordance_distance_m = distance
+            grasp.quality.contact_points = int(selection.contact_points[k])
+            grasp.quality.score = float(np.exp(-distance / 0.02))
+            ranked.grasps.append(grasp)
+        best = ranked.grasps[0]
+        message = (f'chose grasp {best.id} of {len(valid)} valid ({sampled_count} sampled): '
+                   f'{best.quality.contact_points} contact points, affordance distance '
+                   f'{best.quality.affordance_distance_m * 1000:.1f} mm')
+        return PlanResult(best, ranked, affordance_map, {}, message,
+                          points[selection.contact_masks[selection.best]])
+
+    # ------------------------------------------------------------------ peers
+    def _call(self, stage: str, request):
+        client = self.clients[stage]
+        ready = client.service_is_ready() or client.wait_for_service(timeout_sec=self.settings.service_wait_s)
+        if not ready:
+            raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
+        return _PendingCall(stage, client, client.call_async(request))
+
+    def _wait(self, call: '_PendingCall', timeout_s: float):
+        if not call.event.wait(timeout_s):
+            call.client.remove_pending_request(call.future)
+            if self.renew_client is not None and self.clients.get(call.stage) is call.client:
+                self.clients[call.stage] = self.renew_client(call.stage)
+            raise PlanError(call.stage, f'no answer from {call.client.srv_name} within {timeout_s:.1f} s '
+                                        '(parameter ' + f'{call.stage}_timeout_s)')
+        response = call.future.result()
+        if response is None:
+            raise PlanError(call.stage, f'{call.client.srv_name} failed: {call.future.exception()}')
+        if not response.success:
+            raise PlanError(call.stage, f'{call.client.srv_name} refused: {response.message}')
+        return response
+
+    def _hand_model(self, hand_name: str) -> HandModel:
+        with self._hand_lock:
+            if hand_name not in self._hand_models:
+                self._hand_models[hand_name] = HandModel(hand_name, n_surface_points=512)
+            return self._hand_models[hand_name]
+
+    @staticmethod
+    def _stop_if(cancelled) -> None:
+        if cancelled():
+            raise PlanError('cancel', 'the goal was cancelled')
+
+
+class _PendingCall:
+    """A call_async future with an event that fires on completion (from another executor thread)."""
+
+    def __init__(self, stage: str, client, future):
+        self.stage, self.client, self.future = stage, client, future
+        self.event = threading.Event()
+        self.done_at = None
+        future.add_done_callback(self._done)
+
+    def _done(self, _future) -> None:
+        self.done_at = time.monotonic()
+        self.event.set()
+
+
+def _count_reasons(grasps) -> str:
+    reasons = {}
+    for grasp in grasps:
+        unchecked = 'not checked' if not grasp.quality.physics_checked else 'failed'
+        reason = grasp.quality.failure_reason or unchecked
+        reasons[reason] = reasons.get(reason, 0) + 1
+    return ', '.join(f'{n} {reason}' for reason, n in sorted(reasons.items(), key=lambda item: -item[1]))
+
+
+def _scores_on(points: np.ndarray, affordance_map) -> np.ndarray:
+    """Affordance scores of the request's points; a downsampled map is carried over by nearest neighbour."""
+    fields = cloud_to_fields(affordance_map.cloud)
+    if 'score' not in fields or len(fields['score']) == 0:
+        raise PlanError('segment', 'affordance map cloud has no "score" field or no points')
+    map_points = np.stack([fields['x'], fields['y'], fields['z']], axis=-1).astype(np.float32)
+    scores = np.asarray(fields['score'], dtype=np.float32)
+    if len(map_points) == len(points) and np.allclose(map_points, points, atol=1e-6):
+        return scores
+    _, nearest = cKDTree(map_points).query(points)
+    return scores[nearest]

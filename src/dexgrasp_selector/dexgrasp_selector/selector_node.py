@@ -1,0 +1,223 @@
+"""selector_node: "grasp this object for 'pour'" as a service, an action and a topic pipeline.
+
+Serves ``/dexgrasp/plan_functional_grasp`` (srv and action ``dexgrasp_msgs/PlanFunctionalGrasp``), keeps the
+latest cloud of ``cloud_topic`` (SensorDataQoS) for requests that send an empty cloud, plans for every
+``~/affordance`` text (std_msgs/String) against that latest cloud, and publishes the result on
+``~/best_grasp`` (Grasp), ``~/candidates`` (GraspArray), ``~/affordance_map`` and ``~/markers`` (RViz).
+"""
+import itertools
+import sys
+import threading
+
+from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
+from dexgrasp_msgs.msg import AffordanceMap, Grasp, GraspArray, StageTiming
+from dexgrasp_msgs.srv import PlanFunctionalGrasp, SampleGrasps, SegmentAffordance, ValidateGrasps
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
+from .markers import plan_markers
+from .planner import PlanError, Planner, PlanSettings
+from .selection import SelectionConfig
+
+RESULT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _float(description: str, low: float, high: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, floating_point_range=[
+        FloatingPointRange(from_value=low, to_value=high, step=0.0)])
+
+
+def _integer(description: str, low: int, high: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, integer_range=[
+        IntegerRange(from_value=low, to_value=high, step=1)])
+
+
+PARAMETERS = {
+    'hand': ('allegro', ParameterDescriptor(description='hand when a request names none')),
+    'num_candidates': (64, _integer('grasps to sample when a request asks for 0', 1, 100000)),
+    'max_candidates': (1024, _integer('largest num_candidates a request may ask for', 1, 100000)),
+    'sample_timeout_s': (30.0, _float('seconds to wait for the sampler', 0.1, 3600.0)),
+    'validate_timeout_s': (120.0, _float('seconds to wait for the physics node', 0.1, 3600.0)),
+    'segment_timeout_s': (30.0, _float('seconds to wait for the affordance node', 0.1, 3600.0)),
+    'service_wait_s': (10.0, _float('seconds to wait for a peer service to appear before giving up',
+                                    0.0, 600.0)),
+    'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
+                                         1e-4, 0.1)),
+    'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
+                                          -1.0, 1.0)),
+    'cloud_topic': ('object_cloud', ParameterDescriptor(description='object cloud input (SensorDataQoS)',
+                                                        read_only=True)),
+    'sampler_service': ('/dexgrasp/sample_grasps', ParameterDescriptor(read_only=True)),
+    'physics_service': ('/dexgrasp/validate_grasps', ParameterDescriptor(read_only=True)),
+    'affordance_service': ('/dexgrasp/segment_affordance', ParameterDescriptor(read_only=True)),
+}
+
+
+PEER_SERVICES = {'sample': (SampleGrasps, 'sampler_service'), 'validate': (ValidateGrasps, 'physics_service'),
+                 'segment': (SegmentAffordance, 'affordance_service')}
+
+
+class SelectorNode(Node):
+    """Thin ROS adapter around Planner: requests in, plans out, results published."""
+
+    def __init__(self):
+        """Declare parameters, create clients, servers, subscriptions and publishers."""
+        super().__init__('selector_node')
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(lambda parameters: setattr(self.planner, 'settings',
+                                                                         self._settings()))
+        serve = ReentrantCallbackGroup()      # plans run concurrently, each in its own executor thread
+        self._peers = ReentrantCallbackGroup()  # peer responses arrive while a plan waits
+        clients = {stage: self._make_client(stage) for stage in PEER_SERVICES}
+        self.planner = Planner(clients, self._settings(), self.get_logger(), self._make_client)
+        self._latest_cloud = None
+        self._cloud_lock = threading.Lock()
+        self._request_ids = itertools.count(1)
+        self.create_subscription(PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud,
+                                 qos_profile_sensor_data, callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_subscription(String, '~/affordance', self._on_affordance_text, 10, callback_group=serve)
+        self.create_service(PlanFunctionalGrasp, '/dexgrasp/plan_functional_grasp', self._on_plan_request,
+                            callback_group=serve)
+        self._action_server = ActionServer(self, PlanAction, '/dexgrasp/plan_functional_grasp', self._on_goal,
+                                           goal_callback=lambda goal: GoalResponse.ACCEPT,
+                                           cancel_callback=lambda goal: CancelResponse.ACCEPT,
+                                           callback_group=serve)
+        self.best_publisher = self.create_publisher(Grasp, '~/best_grasp', RESULT_QOS)
+        self.candidates_publisher = self.create_publisher(GraspArray, '~/candidates', RESULT_QOS)
+        self.affordance_publisher = self.create_publisher(AffordanceMap, '~/affordance_map', RESULT_QOS)
+        self.markers_publisher = self.create_publisher(MarkerArray, '~/markers', RESULT_QOS)
+        self.status_publisher = self.create_publisher(String, '~/status', RESULT_QOS)
+        self.get_logger().info('ready: /dexgrasp/plan_functional_grasp (service and action)')
+
+    def _make_client(self, stage: str):
+        service_type, parameter = PEER_SERVICES[stage]
+        return self.create_client(service_type, self.get_parameter(parameter).value,
+                                  callback_group=self._peers)
+
+    # ------------------------------------------------------------------ parameters
+    def _settings(self) -> PlanSettings:
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+        return PlanSettings(
+            default_hand=value('hand'), default_candidates=value('num_candidates'),
+            max_candidates=value('max_candidates'), sample_timeout_s=value('sample_timeout_s'),
+            validate_timeout_s=value('validate_timeout_s'), segment_timeout_s=value('segment_timeout_s'),
+            service_wait_s=value('service_wait_s'),
+            affordance_threshold=value('affordance_threshold'),
+            selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m')))
+
+    def _check_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'hand':
+                try:
+                    hand_spec(parameter.value)
+                except UnknownHand as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_cloud(self, cloud: PointCloud2) -> None:
+        with self._cloud_lock:
+            self._latest_cloud = cloud
+
+    def _cloud_for(self, cloud: PointCloud2) -> PointCloud2:
+        if cloud.width * cloud.height > 0:
+            return cloud
+        with self._cloud_lock:
+            latest = self._latest_cloud
+        if latest is None:
+            topic = self.get_parameter('cloud_topic').value
+            raise PlanError('request', f'the request has an empty cloud and nothing has arrived on {topic} '
+                                       'yet')
+        return latest
+
+    # ------------------------------------------------------------------ entry points
+    def _on_plan_request(self, request, response):
+        self._run(request, response)
+        return response
+
+    def _on_goal(self, goal_handle):
+        def report(stage, progress):
+            goal_handle.publish_feedback(PlanAction.Feedback(stage=stage, progress=progress,
+                                                             message=f'running {stage}'))
+        result = PlanAction.Result()
+        self._run(goal_handle.request, result, report, lambda: goal_handle.is_cancel_requested)
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def _on_affordance_text(self, text: String) -> None:
+        """Topic pipeline: plan for the text against the latest cloud; the outcome goes to ~/status."""
+        request = PlanFunctionalGrasp.Request(affordance=text.data)
+        response = PlanFunctionalGrasp.Response()
+        self._run(request, response)
+        outcome = 'succeeded' if response.success else 'failed'
+        self.status_publisher.publish(String(data=f'{text.data!r} {outcome}: {response.message}'))
+
+    def _run(self, request, response, report=lambda stage, progress: None, cancelled=lambda: False) -> None:
+        """Fill ``response`` (service response or action result); every request gets an answer."""
+        request_id = f'plan-{next(self._request_ids)}'
+        try:
+            cloud = self._cloud_for(request.cloud)
+            result = self.planner.plan(request_id, cloud, request.mesh, request.affordance,
+                                       request.hand, request.num_candidates, request.seed, report, cancelled)
+        except PlanError as error:
+            response.success = False
+            response.message = str(error)
+            self.get_logger().warning(f'{request_id}: {error}')
+            return
+        except Exception as error:  # a bug must not take the node down: answer and log it
+            response.success = False
+            response.message = f'internal error: {type(error).__name__}: {error}'
+            self.get_logger().error(f'{request_id}: {response.message}')
+            return
+        response.success = True
+        response.message = result.message
+        response.best_grasp = result.best
+        response.candidates = result.candidates
+        response.affordance_map = result.affordance_map
+        response.timings = [StageTiming(stage=stage, seconds=float(seconds))
+                            for stage, seconds in result.timings.items()]
+        self._publish(result)
+        self.get_logger().info(f'{request_id}: {result.message}; total {result.timings["total"]:.2f} s')
+
+    def _publish(self, result) -> None:
+        self.best_publisher.publish(result.best)
+        self.candidates_publisher.publish(result.candidates)
+        self.affordance_publisher.publish(result.affordance_map)
+        model = self.planner._hand_model(result.best.hand_name)
+        self.markers_publisher.publish(plan_markers(result, model))
+
+
+def main(args=None):
+    """Run the selector node with a multithreaded executor (plans wait on peers without blocking it)."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = SelectorNode()
+    executor = MultiThreadedExecutor(num_threads=8)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

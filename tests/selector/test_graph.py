@@ -1,0 +1,197 @@
+"""The four nodes as separate processes over real DDS: plans, concurrency, a dying peer, bag replay."""
+from pathlib import Path
+import threading
+import time
+
+import numpy as np
+import pytest
+from action_msgs.msg import GoalStatus
+from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
+from dexgrasp_msgs.msg import Grasp
+from dexgrasp_msgs.srv import PlanFunctionalGrasp
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header, String
+from visualization_msgs.msg import MarkerArray
+
+from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+from dexgrasp_hands.hand_model import HandModel
+from dexgrasp_selector import bags
+from dexgrasp_selector.graph import example_cloud_path, SERVICES
+from ros_harness import NodeProcess, TestClient
+
+DOMAIN_ID = 72
+PLAN = '/dexgrasp/plan_functional_grasp'
+CANDIDATES = 32
+# The shipped sampler checkpoint is a development model (about 15 % of its grasps pass the physics test on
+# the test objects), so the plans that must succeed use seeds for which it finds a valid grasp on the mug;
+# sampling and simulation are deterministic per seed.
+PEERS = {
+    'sampler_node': ('dexgrasp_sampler', {}),
+    'physics_node': ('dexgrasp_physics', {'workers': 1}),
+    'affordance_node': ('dexgrasp_affordance', {}),
+    'selector_node': ('dexgrasp_selector', {'sample_timeout_s': 60.0, 'validate_timeout_s': 120.0,
+                                            'num_candidates': CANDIDATES}),
+}
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    logs = tmp_path_factory.mktemp('graph_logs')
+    nodes = {name: NodeProcess(package, name, DOMAIN_ID, parameters, logs / f'{name}.log')
+             for name, (package, parameters) in PEERS.items()}
+    client = TestClient(DOMAIN_ID)
+    known = lambda: {name for name, _ in client.node.get_service_names_and_types()}  # noqa: E731
+    assert client.spin_until(lambda: set(SERVICES) <= known(), 180.0), f'services up: {known()}; logs {logs}'
+    yield client, nodes, logs
+    client.close()
+    for node in nodes.values():
+        node.stop()
+
+
+@pytest.fixture(scope='module')
+def mug_points():
+    return np.load(example_cloud_path())['points']
+
+
+def _request(points, frame='camera', hand='allegro', seed=0, affordance='pour'):
+    cloud = xyz_to_cloud(points, Header(frame_id=frame))
+    return PlanFunctionalGrasp.Request(cloud=cloud, affordance=affordance, hand=hand,
+                                       num_candidates=CANDIDATES, seed=seed)
+
+
+def _assert_valid_stamped(response, frame, hand):
+    assert response.success, response.message
+    best = response.best_grasp
+    assert best.pose.header.frame_id == frame and best.hand_name == hand
+    assert list(best.posture.name) == HandModel(hand).joint_names
+    assert best.quality.physics_checked and best.quality.physics_valid
+    assert best.quality.affordance_checked and best.quality.contact_points > 0
+    assert response.affordance_map.header.frame_id == frame
+    assert {t.stage for t in response.timings} >= {'sample', 'validate', 'segment', 'select'}
+
+
+def test_plan_returns_a_valid_stamped_grasp(graph, mug_points):
+    client, _, _ = graph
+    response = client.call(PlanFunctionalGrasp, PLAN, _request(mug_points), timeout_s=300.0)
+    _assert_valid_stamped(response, 'camera', 'allegro')
+
+
+def test_two_concurrent_plans_are_both_answered_unmixed(graph, mug_points):
+    client, _, _ = graph
+    plan_client = client.node.create_client(PlanFunctionalGrasp, PLAN)
+    first = plan_client.call_async(_request(mug_points, frame='left', hand='allegro', seed=1))
+    second = plan_client.call_async(_request(mug_points + 0.3, frame='right', hand='barrett', seed=2))
+    assert client.spin_until(lambda: first.done() and second.done(), 600.0)
+    _assert_valid_stamped(first.result(), 'left', 'allegro')
+    _assert_valid_stamped(second.result(), 'right', 'barrett')
+
+
+def _set_selector_parameter(client, name: str, value: float) -> None:
+    setter = client.node.create_client(SetParameters, '/selector_node/set_parameters')
+    parameter = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                          double_value=value))
+    future = setter.call_async(SetParameters.Request(parameters=[parameter]))
+    assert client.spin_until(future.done, 10.0) and future.result().results[0].successful
+    client.node.destroy_client(setter)
+
+
+def test_a_killed_peer_is_named_and_a_restart_recovers(graph, mug_points):
+    client, nodes, logs = graph
+    plan_client = client.node.create_client(PlanFunctionalGrasp, PLAN)
+    _set_selector_parameter(client, 'sample_timeout_s', 5.0)
+    try:
+        slow = _request(mug_points, seed=3)
+        slow.num_candidates = 1024                 # long enough to be killed while it samples
+        started = time.monotonic()
+        future = plan_client.call_async(slow)
+        client.spin_until(lambda: False, 1.0)
+        nodes['sampler_node'].kill()
+        assert client.spin_until(future.done, 60.0)
+        assert not future.result().success
+        assert future.result().message.startswith('sample:'), future.result().message
+        assert time.monotonic() - started < 30.0
+    finally:
+        nodes['sampler_node'] = NodeProcess('dexgrasp_sampler', 'sampler_node', DOMAIN_ID, {},
+                                            logs / 'sampler_node_restarted.log')
+        _set_selector_parameter(client, 'sample_timeout_s', 60.0)
+    # The graph still lists the dead server for a while, so wait for the new process to say it is ready.
+    restarted_log = logs / 'sampler_node_restarted.log'
+    assert client.spin_until(lambda: 'ready:' in restarted_log.read_text(), 120.0), 'sampler did not restart'
+    client.spin_until(lambda: False, 2.0)
+    response = client.call(PlanFunctionalGrasp, PLAN, _request(mug_points, seed=0), timeout_s=300.0)
+    _assert_valid_stamped(response, 'camera', 'allegro')
+
+
+def test_bag_replay_answers_every_request_and_records_to_a_bag(graph, tmp_path):
+    client, _, _ = graph
+    best, statuses = [], []
+    result_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
+    client.node.create_subscription(Grasp, '/selector_node/best_grasp', best.append, result_qos)
+    client.node.create_subscription(String, '/selector_node/status', statuses.append, result_qos)
+    bag = Path(example_cloud_path()).parent / 'inputs_bag'
+    texts = [m.data for topic, m, _ in bags.read_bag(bag) if topic == bags.EXAMPLE_TEXT_TOPIC]
+    replayer = threading.Thread(target=bags.replay, args=(client.node, bag, 1.0),
+                                kwargs={'qos_for': lambda t: qos_profile_sensor_data
+                                        if t == bags.EXAMPLE_CLOUD_TOPIC else 10})
+    replayer.start()
+    assert client.spin_until(lambda: len(statuses) >= len(texts) and not replayer.is_alive(), 600.0), \
+        f'{len(statuses)} answers for {len(texts)} requests'
+    succeeded = [s.data for s in statuses if ' succeeded: ' in s.data]
+    assert all(status.data.startswith(repr(text)) for status, text in zip(statuses, texts))
+    assert succeeded, f'no bag request succeeded: {[s.data for s in statuses]}'
+    assert client.spin_until(lambda: len(best) >= len(succeeded), 20.0)
+    assert all(grasp.pose.header.frame_id == 'mug_camera' for grasp in best)
+    records = [('/selector_node/best_grasp', g, i) for i, g in enumerate(best)]
+    records += [('/selector_node/status', m, 100 + i) for i, m in enumerate(statuses)]
+    out = bags.write_bag(tmp_path / 'outputs', records)
+    back = [m for _, m, _ in bags.read_bag(out)]
+    assert back == best + statuses
+
+
+def test_empty_request_cloud_uses_the_latest_camera_cloud(graph, mug_points):
+    client, _, _ = graph
+    camera = client.node.create_publisher(PointCloud2, '/object_cloud', qos_profile_sensor_data)
+    markers = []
+    client.node.create_subscription(MarkerArray, '/selector_node/markers', markers.append, 10)
+    cloud = xyz_to_cloud(mug_points, Header(frame_id='head_camera'))
+    assert client.spin_until(lambda: camera.get_subscription_count() > 0, 20.0)
+    for _ in range(5):                       # best-effort: send a few, as a camera would
+        camera.publish(cloud)
+        client.spin_until(lambda: False, 0.1)
+    request = PlanFunctionalGrasp.Request(affordance='pour', hand='allegro', num_candidates=CANDIDATES,
+                                          seed=0)
+    response = client.call(PlanFunctionalGrasp, PLAN, request, timeout_s=300.0)
+    _assert_valid_stamped(response, 'head_camera', 'allegro')
+    assert client.spin_until(lambda: bool(markers), 20.0)
+    namespaces = {marker.ns for marker in markers[-1].markers}
+    assert {'hand', 'affordance', 'contact'} <= namespaces
+    assert all(m.header.frame_id == 'head_camera' for m in markers[-1].markers if m.ns)
+
+
+def test_action_reports_each_stage_and_can_be_cancelled(graph, mug_points):
+    client, _, _ = graph
+    action = ActionClient(client.node, PlanAction, PLAN)
+    assert action.wait_for_server(timeout_sec=20.0)
+    stages = []
+    goal = PlanAction.Goal(cloud=xyz_to_cloud(mug_points, Header(frame_id='camera')), affordance='pour',
+                           hand='allegro', num_candidates=CANDIDATES, seed=6)
+    sent = action.send_goal_async(goal, feedback_callback=lambda f: stages.append(f.feedback.stage))
+    assert client.spin_until(sent.done, 20.0) and sent.result().accepted
+    result = sent.result().get_result_async()
+    assert client.spin_until(result.done, 300.0)
+    _assert_valid_stamped(result.result().result, 'camera', 'allegro')
+    assert stages[:4] == ['sample', 'validate', 'segment', 'select']
+    cancelled_goal = action.send_goal_async(goal)
+    assert client.spin_until(cancelled_goal.done, 20.0)
+    handle = cancelled_goal.result()
+    cancel = handle.cancel_goal_async()
+    assert client.spin_until(cancel.done, 20.0)
+    final = handle.get_result_async()
+    assert client.spin_until(final.done, 300.0)
+    assert final.result().status == GoalStatus.STATUS_CANCELED
+    assert not final.result().result.success and 'cancel' in final.result().result.message
