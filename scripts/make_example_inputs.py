@@ -22,9 +22,10 @@ def main():
     index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), 2048, h=7)
     cloud = points[index].astype(np.float32)
     cloud -= (cloud.max(axis=0) + cloud.min(axis=0)) / 2
-    np.savez_compressed(EXAMPLES / 'mug.npz', points=cloud, part_labels=np.array(SEEN_LABELS)[labels[index]],
-                        description=f'procedural mug (dexgrasp_affordance generator, family mug, seed {SEED}), '
-                                    '2048 FPS points, metres, centred')
+    part_labels = np.array(SEEN_LABELS)[labels[index]]
+    np.savez_compressed(EXAMPLES / 'mug.npz', points=cloud, part_labels=part_labels,
+                        description=f'procedural mug (dexgrasp_affordance generator, family mug, '
+                                    f'seed {SEED}), 2048 FPS points, metres, centred')
     bag = EXAMPLES / 'inputs_bag'
     shutil.rmtree(bag, ignore_errors=True)
     write_bag(bag, example_records(cloud))
