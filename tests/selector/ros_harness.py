@@ -40,7 +40,7 @@ class NodeProcess:
             self.log.close()
 
 
-class TestClient:
+class RosClient:
     """A node in the test process with its own context and executor."""
 
     def __init__(self, domain_id: int, name: str = 'dexgrasp_test_client'):

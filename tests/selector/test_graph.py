@@ -21,7 +21,7 @@ from dexgrasp_hands.cloud_msgs import xyz_to_cloud
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_selector import bags
 from dexgrasp_selector.graph import example_cloud_path, SERVICES
-from ros_harness import NodeProcess, TestClient
+from ros_harness import NodeProcess, RosClient
 
 DOMAIN_ID = 72
 PLAN = '/dexgrasp/plan_functional_grasp'
@@ -43,7 +43,7 @@ def graph(tmp_path_factory):
     logs = tmp_path_factory.mktemp('graph_logs')
     nodes = {name: NodeProcess(package, name, DOMAIN_ID, parameters, logs / f'{name}.log')
              for name, (package, parameters) in PEERS.items()}
-    client = TestClient(DOMAIN_ID)
+    client = RosClient(DOMAIN_ID)
     known = lambda: {name for name, _ in client.node.get_service_names_and_types()}  # noqa: E731
     assert client.spin_until(lambda: set(SERVICES) <= known(), 180.0), f'services up: {known()}; logs {logs}'
     yield client, nodes, logs

@@ -5,7 +5,7 @@ from dexgrasp_msgs.srv import PlanFunctionalGrasp
 from std_msgs.msg import Header
 
 from dexgrasp_hands.cloud_msgs import xyz_to_cloud
-from ros_harness import NodeProcess, TestClient
+from ros_harness import NodeProcess, RosClient
 
 DOMAIN_ID = 71
 SERVICE = '/dexgrasp/plan_functional_grasp'
@@ -16,7 +16,7 @@ def selector(tmp_path_factory):
     node = NodeProcess('dexgrasp_selector', 'selector_node', DOMAIN_ID,
                        {'sample_timeout_s': 2.0, 'max_candidates': 512, 'service_wait_s': 2.0},
                        tmp_path_factory.mktemp('logs') / 'selector.log')
-    client = TestClient(DOMAIN_ID)
+    client = RosClient(DOMAIN_ID)
     yield client
     client.close()
     node.stop()
