@@ -34,7 +34,7 @@ PEERS = {
     'physics_node': ('dexgrasp_physics', {'workers': 1}),
     'affordance_node': ('dexgrasp_affordance', {}),
     'selector_node': ('dexgrasp_selector', {'sample_timeout_s': 60.0, 'validate_timeout_s': 120.0,
-                                            'num_candidates': CANDIDATES}),
+                                            'num_candidates': CANDIDATES, 'topic_seed': 0}),
 }
 
 

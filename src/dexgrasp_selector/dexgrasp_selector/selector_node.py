@@ -46,6 +46,7 @@ PARAMETERS = {
     'hand': ('allegro', ParameterDescriptor(description='hand when a request names none')),
     'num_candidates': (64, _integer('grasps to sample when a request asks for 0', 1, 100000)),
     'max_candidates': (1024, _integer('largest num_candidates a request may ask for', 1, 100000)),
+    'topic_seed': (-1, _integer('sampling seed of topic-pipeline plans; -1: random', -1, 2 ** 31 - 1)),
     'sample_timeout_s': (30.0, _float('seconds to wait for the sampler', 0.1, 3600.0)),
     'validate_timeout_s': (120.0, _float('seconds to wait for the physics node', 0.1, 3600.0)),
     'segment_timeout_s': (30.0, _float('seconds to wait for the affordance node', 0.1, 3600.0)),
@@ -163,7 +164,8 @@ class SelectorNode(Node):
 
     def _on_affordance_text(self, text: String) -> None:
         """Topic pipeline: plan for the text against the latest cloud; the outcome goes to ~/status."""
-        request = PlanFunctionalGrasp.Request(affordance=text.data)
+        seed = self.get_parameter('topic_seed').value
+        request = PlanFunctionalGrasp.Request(affordance=text.data, seed=seed)
         response = PlanFunctionalGrasp.Response()
         self._run(request, response)
         outcome = 'succeeded' if response.success else 'failed'
