@@ -64,14 +64,17 @@ class PlanResult:
 class Planner:
     """Run plans against the peers' service clients; thread-safe, one plan per calling thread."""
 
-    def __init__(self, clients: dict, settings: PlanSettings, logger, renew_client=None):
+    def __init__(self, clients: dict, settings: PlanSettings, logger, renew_client=None, count_servers=None):
         """Take the sample/validate/segment clients (rclpy service clients) and the settings.
 
-        ``renew_client(stage)`` returns a fresh client for a stage; it replaces one whose peer stopped
-        answering, since a client that lost its server mid-request can keep sending into the void.
+        ``renew_client(stage)`` returns a fresh client for a stage; ``count_servers(service)`` says how many
+        servers the graph lists. When that count changes during a wait (a peer died or came back, and DDS
+        still listed the dead one when the request left), the request is sent again on a fresh client:
+        every stage is a pure function of its request, so a repeat is harmless.
         """
         self.clients = clients
         self.renew_client = renew_client
+        self.count_servers = count_servers
         self.settings = settings
         self.logger = logger
         self._hand_models = {}
@@ -119,7 +122,8 @@ class Planner:
         self._stop_if(cancelled)
         report('segment', 0.8)
         segmented = self._wait(segment_call, self.settings.segment_timeout_s)
-        timings['segment'] = segment_call.done_at - started   # ran beside sampling, from the start
+        # Ran beside sampling, so it is timed from the start (to now, when it was sent again).
+        timings['segment'] = (segment_call.done_at or time.monotonic()) - started
         report('select', 0.9)
         select_started = time.monotonic()
         result = self._select(hand_name, points, validated.grasps, segmented.map, count)
@@ -175,21 +179,40 @@ class Planner:
         ready = client.service_is_ready() or client.wait_for_service(timeout_sec=self.settings.service_wait_s)
         if not ready:
             raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
-        return _PendingCall(stage, client, client.call_async(request))
+        return _PendingCall(stage, client, request, self._server_count(client))
 
     def _wait(self, call: '_PendingCall', timeout_s: float):
-        if not call.event.wait(timeout_s):
-            call.client.remove_pending_request(call.future)
-            if self.renew_client is not None and self.clients.get(call.stage) is call.client:
-                self.clients[call.stage] = self.renew_client(call.stage)
-            raise PlanError(call.stage, f'no answer from {call.client.srv_name} within {timeout_s:.1f} s '
-                                        '(parameter ' + f'{call.stage}_timeout_s)')
+        deadline = time.monotonic() + timeout_s
+        while not call.event.wait(min(0.5, max(0.0, deadline - time.monotonic()))):
+            if time.monotonic() >= deadline:
+                call.client.remove_pending_request(call.future)
+                self._renew(call.stage, call.client)
+                raise PlanError(call.stage, f'no answer from {call.client.srv_name} within {timeout_s:.1f} s '
+                                            f'(parameter {call.stage}_timeout_s)')
+            servers = self._server_count(call.client)
+            if servers != call.servers and servers > 0:
+                self.logger.info(f'{call.client.srv_name}: {call.servers} -> {servers} servers; '
+                                 'sending again')
+                call.client.remove_pending_request(call.future)
+                call = _PendingCall(call.stage, self._renew(call.stage, call.client), call.request, servers)
         response = call.future.result()
         if response is None:
             raise PlanError(call.stage, f'{call.client.srv_name} failed: {call.future.exception()}')
         if not response.success:
             raise PlanError(call.stage, f'{call.client.srv_name} refused: {response.message}')
         return response
+
+    def _server_count(self, client) -> int:
+        return self.count_servers(client.srv_name) if self.count_servers else -1
+
+    def _renew(self, stage: str, client):
+        """Replace a stage's client and return the one to use now.
+
+        A client that lost its server mid-request can keep sending into the void.
+        """
+        if self.renew_client is not None and self.clients.get(stage) is client:
+            self.clients[stage] = self.renew_client(stage)
+        return self.clients[stage]
 
     def _hand_model(self, hand_name: str) -> HandModel:
         with self._hand_lock:
@@ -206,11 +229,12 @@ class Planner:
 class _PendingCall:
     """A call_async future with an event that fires on completion (from another executor thread)."""
 
-    def __init__(self, stage: str, client, future):
-        self.stage, self.client, self.future = stage, client, future
+    def __init__(self, stage: str, client, request, servers: int):
+        self.stage, self.client, self.request, self.servers = stage, client, request, servers
         self.event = threading.Event()
         self.done_at = None
-        future.add_done_callback(self._done)
+        self.future = client.call_async(request)
+        self.future.add_done_callback(self._done)
 
     def _done(self, _future) -> None:
         self.done_at = time.monotonic()

@@ -82,7 +82,8 @@ class SelectorNode(Node):
         serve = ReentrantCallbackGroup()      # plans run concurrently, each in its own executor thread
         self._peers = ReentrantCallbackGroup()  # peer responses arrive while a plan waits
         clients = {stage: self._make_client(stage) for stage in PEER_SERVICES}
-        self.planner = Planner(clients, self._settings(), self.get_logger(), self._make_client)
+        self.planner = Planner(clients, self._settings(), self.get_logger(), self._make_client,
+                               self.count_services)
         self._latest_cloud = None
         self._cloud_lock = threading.Lock()
         self._request_ids = itertools.count(1)
