@@ -5,6 +5,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dexgrasp_hands.assets import package_file
+
 from .config import TrainConfig
 from .labels import SEEN_LABELS
 from .model import OpenAD
@@ -60,12 +62,5 @@ def load_checkpoint(path: Path, device: str = 'cpu') -> tuple:
 
 def default_checkpoint() -> Path:
     """Return the shipped checkpoint: installed share/ first, else the source tree."""
-    name = 'openad_minilm.pt'
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory('dexgrasp_affordance')) / 'checkpoints' / name
-        if installed.is_file():
-            return installed
-    except Exception:  # not installed / no ament index: fall back to the source tree
-        pass
-    return Path(__file__).resolve().parent.parent / 'checkpoints' / name
+    return package_file('dexgrasp_affordance', 'checkpoints/openad_minilm.pt',
+                        Path(__file__).resolve().parents[1])

@@ -2,7 +2,6 @@
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.objects import load_object
@@ -18,9 +17,7 @@ def render_gallery(grasps: GraspSet, path, n_panels: int = 4) -> Path:
     order = np.argsort(grasps.extras['energy'])[:n_panels]
     figure, axes = new_figure(len(order))
     for ax, i in zip(axes, order):
-        config = model.config_from_pose(torch.as_tensor(grasps.rotation[i:i + 1], dtype=model.dtype),
-                                        torch.as_tensor(grasps.translation[i:i + 1], dtype=model.dtype),
-                                        torch.as_tensor(grasps.theta[i:i + 1], dtype=model.dtype))
+        config = model.config_from_grasp_set(grasps.subset([i]))
         extras = grasps.extras
         status = 'unvalidated'
         if extras['physics_validated'][i]:

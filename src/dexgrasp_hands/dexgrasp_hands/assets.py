@@ -41,3 +41,19 @@ def asset_path(*parts: str) -> Path:
     if not path.exists():
         raise AssetsNotFound(f'missing asset {path} (assets folder from ${ASSETS_ENV} or ../shared/assets)')
     return path
+
+
+def package_file(package: str, relative: str, source_package_dir: Path) -> Path:
+    """Return a file a package ships: ``share/<package>/<relative>`` when installed, else the source tree's.
+
+    ``source_package_dir`` is the package's folder in the source tree (the one holding setup.py), so the
+    same code finds its checkpoints and examples in a colcon install and when run from a checkout.
+    """
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory(package)) / relative
+        if installed.exists():
+            return installed
+    except (ImportError, LookupError, ValueError):  # not installed, or no ament index at all
+        pass
+    return Path(source_package_dir) / relative

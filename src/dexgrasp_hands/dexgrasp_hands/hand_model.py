@@ -92,6 +92,15 @@ class HandModel:
         euler = pk.matrix_to_euler_angles(rotation, 'XYZ')
         return torch.cat([translation, euler, theta], dim=-1)
 
+    def config_from_grasp_set(self, grasps) -> torch.Tensor:
+        """Return the configurations (N, 6 + dof) of a GraspSet of this hand, in the model's dtype."""
+        if grasps.hand != self.name:
+            raise HandInputError(f'grasp set is for {grasps.hand}; this model is {self.name}')
+        as_tensor = dict(device=self.device, dtype=self.dtype)
+        return self.config_from_pose(torch.as_tensor(grasps.rotation, **as_tensor),
+                                     torch.as_tensor(grasps.translation, **as_tensor),
+                                     torch.as_tensor(grasps.theta, **as_tensor))
+
     def pose_from_config(self, config: torch.Tensor):
         """Return (R, t, theta) of a URDF configuration (B, 6 + dof)."""
         _check_tensor('config', config, (6 + self.dof,))

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import torch
 
+from dexgrasp_hands.assets import package_file
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import hand_spec
 
@@ -28,15 +29,8 @@ class SampleRequestError(ValueError):
 
 def default_checkpoint() -> Path:
     """Return the shipped checkpoint: share/dexgrasp_sampler/checkpoints/ when installed, else the source."""
-    name = 'fullset_dev.pt'
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory('dexgrasp_sampler')) / 'checkpoints' / name
-        if installed.exists():
-            return installed
-    except (ImportError, LookupError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[1] / 'checkpoints' / name
+    return package_file('dexgrasp_sampler', 'checkpoints/fullset_dev.pt',
+                        Path(__file__).resolve().parents[1])
 
 
 def prepare_cloud(points: np.ndarray, n_points: int):

@@ -15,8 +15,10 @@ import subprocess
 import sys
 import time
 
-from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from ament_index_python.packages import get_package_prefix
 import numpy as np
+
+from dexgrasp_hands.assets import package_file
 
 NODES = (('dexgrasp_sampler', 'sampler_node'), ('dexgrasp_physics', 'physics_node'),
          ('dexgrasp_affordance', 'affordance_node'), ('dexgrasp_selector', 'selector_node'))
@@ -34,7 +36,7 @@ def node_executable(package: str, executable: str) -> Path:
 
 def example_cloud_path() -> Path:
     """Return the shipped example cloud: a procedural mug (our own object, not third-party data)."""
-    return Path(get_package_share_directory('dexgrasp_selector')) / 'examples' / 'mug.npz'
+    return package_file('dexgrasp_selector', 'examples/mug.npz', Path(__file__).resolve().parents[1])
 
 
 @dataclass
@@ -134,7 +136,6 @@ def describe(response) -> str:
 
 def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     """PNG: the affordance heat map beside the chosen grasp with its contact region."""
-    import torch
     from dexgrasp_hands import render
     from dexgrasp_hands.cloud_msgs import cloud_to_fields
     from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
@@ -142,8 +143,7 @@ def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     from dexgrasp_msgs.msg import GraspArray
     model = HandModel(response.best_grasp.hand_name, n_surface_points=512)
     grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
-    config = model.config_from_pose(*(torch.as_tensor(a, dtype=torch.float32)
-                                      for a in (grasps.rotation, grasps.translation, grasps.theta)))
+    config = model.config_from_grasp_set(grasps)
     fields = cloud_to_fields(response.affordance_map.cloud)
     scores = np.asarray(fields['score'])
     figure, (heat_axis, grasp_axis) = render.new_figure(2, panel_size=5.0)

@@ -2,7 +2,6 @@
 import numpy as np
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
-import torch
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dexgrasp_hands.cloud_msgs import cloud_to_fields
@@ -25,11 +24,8 @@ def _points(values) -> list:
 def hand_markers(grasp, hand_model, header, namespace: str = 'hand') -> list:
     """TRIANGLE_LIST markers of the posed hand's collision meshes, one per finger label."""
     grasp_set = msg_to_grasp_set(GraspArray(header=header, grasps=[grasp]), hand_model.joint_names)
-    config = hand_model.config_from_pose(torch.as_tensor(grasp_set.rotation, dtype=torch.float32),
-                                         torch.as_tensor(grasp_set.translation, dtype=torch.float32),
-                                         torch.as_tensor(grasp_set.theta, dtype=torch.float32))
     triangles_by_label = {}
-    for mesh, label in hand_model.posed_meshes(config):
+    for mesh, label in hand_model.posed_meshes(hand_model.config_from_grasp_set(grasp_set)):
         triangles_by_label.setdefault(label, []).append(mesh.vertices[mesh.faces].reshape(-1, 3))
     markers = []
     for label, triangles in sorted(triangles_by_label.items()):

@@ -145,10 +145,7 @@ class Planner:
         except GraspMessageError as error:
             raise PlanError('select', f'physics node returned unreadable grasps: {error}') from error
         with torch.no_grad():
-            config = model.config_from_pose(torch.as_tensor(grasp_set.rotation, dtype=torch.float32),
-                                            torch.as_tensor(grasp_set.translation, dtype=torch.float32),
-                                            torch.as_tensor(grasp_set.theta, dtype=torch.float32))
-            hand_points = model.surface_cloud(config).points.numpy()
+            hand_points = model.surface_cloud(model.config_from_grasp_set(grasp_set)).points.numpy()
         scores = _scores_on(points, affordance_map)
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
