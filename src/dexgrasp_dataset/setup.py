@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'synthesize_grasps = dexgrasp_dataset.cli:main',
             'dataset_report = dexgrasp_dataset.report:main',
+            'revalidate_dataset = dexgrasp_dataset.revalidate:main',
         ],
     },
 )

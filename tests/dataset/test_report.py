@@ -10,15 +10,16 @@ def test_report_figures_come_from_the_shards(tmp_path):
     root = tmp_path / 'data'
     grasps = _random_grasps(n=6)
     grasps.extras['valid'] = np.array([True, True, False, True, False, False])
-    grasps.extras['physics_penetration_m'] = np.array([0.001, 0.003, 0.0, 0.002, 0.0, 0.0])
+    grasps.extras['physics_penetration_m'] = np.array([0.001, 0.003, 0.0, 0.025, 0.0, 0.0])  # one too deep
     grasps.extras['physics_validated'] = np.ones(6, dtype=bool)
     write_shard(root, grasps, {'hand': 'allegro', 'object': grasps.object_name, 'split': 'train', 'seed': 0,
                                'n_tried': 6, 'n_valid': 3, 'validated': True, 'seconds': 36.0})
     rebuild_index(root)
     summaries = report.hand_summaries(root)
-    assert dict(summaries['allegro']['objects']) == {'contactdb+cube_small': [3, 6]}
+    assert dict(summaries['allegro']['objects']) == {'contactdb+cube_small': [3, 6, 2]}
     assert report.main(['--root', str(root), '--out', str(tmp_path / 'report')]) == 0
     text = (tmp_path / 'report' / 'report.md').read_text()
     expected_diversity = grasps.theta[grasps.extras['valid']].std(axis=0).mean()
-    assert f'| Allegro | 1 | 3 | 6 | 50.0 | 300 | {expected_diversity:.3f} | 2.0 / ' in text
+    assert f'| Allegro | 1 + 0 | 3 | 2 | 6 | 50.0 | 300 | {expected_diversity:.3f} | 3.0 / ' in text
+    assert '| contactdb+cube_small | train | 3 | 2 | 6 | 98 |' in text
     assert (tmp_path / 'report' / 'allegro_penetration.png').exists()

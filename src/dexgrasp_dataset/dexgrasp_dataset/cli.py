@@ -10,6 +10,7 @@ each, so an interrupted run continues where it stopped. ``--seeds`` adds further
 """
 import argparse
 from dataclasses import replace
+from functools import partial
 import multiprocessing
 import os
 from pathlib import Path
@@ -20,9 +21,7 @@ from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
 from .config import SynthesisConfig
-from .dataset import rebuild_index, shard_done, shard_stem, write_shard
-
-DEFAULT_OUT = Path('src/dexgrasp_dataset/data')
+from .dataset import DEFAULT_ROOT, rebuild_index, shard_done, shard_stem, write_shard
 
 
 def _objects(names: list) -> list:
@@ -33,11 +32,28 @@ def _objects(names: list) -> list:
     return list(dict.fromkeys(chosen))
 
 
-def _run_job(job):
+_IN_PROCESS_VALIDATOR = None
+
+
+def _worker_validator():
+    """Return a validator simulating in this process (a daemonic pool worker cannot have children)."""
+    global _IN_PROCESS_VALIDATOR
+    if _IN_PROCESS_VALIDATOR is None:
+        from .validation import find_validator
+        validate_grasp_set = find_validator()
+        if validate_grasp_set is not None:
+            from dexgrasp_physics import PhysicsValidator
+            validate_grasp_set = partial(validate_grasp_set, validator=PhysicsValidator(workers=1))
+        _IN_PROCESS_VALIDATOR = validate_grasp_set
+    return _IN_PROCESS_VALIDATOR
+
+
+def _run_job(job, in_pool: bool = False):
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     from .synthesis import synthesize_shard
     hand, object_name, seed, config, out, gallery = job
-    grasps, metadata = synthesize_shard(hand, object_name, seed, config)
+    validator = _worker_validator() if in_pool else None
+    grasps, metadata = synthesize_shard(hand, object_name, seed, config, validator)
     write_shard(out, grasps, metadata)
     if gallery:
         from .gallery import render_gallery
@@ -56,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--batch-size', type=int, default=SynthesisConfig.batch_size)
     parser.add_argument('--steps', type=int, default=SynthesisConfig().anneal.n_steps)
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
-    parser.add_argument('--out', type=Path, default=DEFAULT_OUT, help=f'dataset root (default {DEFAULT_OUT})')
+    parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
     return parser
 
@@ -71,8 +87,9 @@ def main(argv=None) -> int:
         print(error, file=sys.stderr)
         return 2
     config = replace(SynthesisConfig(batch_size=args.batch_size)).with_steps(args.steps)
+    # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery)
-            for hand in hands for obj in _objects(args.objects) for seed in args.seeds
+            for obj in _objects(args.objects) for hand in hands for seed in args.seeds
             if not shard_done(args.out, hand, obj, seed)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
@@ -80,7 +97,7 @@ def main(argv=None) -> int:
         if args.workers > 1 and len(jobs) > 1:
             context = multiprocessing.get_context('spawn')
             with context.Pool(args.workers) as pool:
-                for metadata in pool.imap_unordered(_run_job, jobs):
+                for metadata in pool.imap_unordered(partial(_run_job, in_pool=True), jobs):
                     _report(bar, metadata, args.out)
         else:
             for job in jobs:

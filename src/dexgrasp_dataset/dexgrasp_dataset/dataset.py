@@ -32,6 +32,11 @@ from dexgrasp_hands.hand_specs import hand_spec, POSE_DIM
 DATASET_FORMAT = 'dexgrasp_grasp_dataset'
 DATASET_VERSION = 1
 INDEX_NAME = 'index.json'
+DEFAULT_ROOT = Path('src/dexgrasp_dataset/data')   # the committed dataset, relative to the repository
+# Valid grasps deeper in the object than this are left out of training: the physics test alone accepts
+# grasps sunk 2 cm into an object (Barrett's thick links), and a model trained on them learns to penetrate.
+# 1 cm keeps every valid grasp of the slim hands and is below the paper's 15.4 mm collision depth.
+MAX_TRAINING_PENETRATION_M = 0.01
 
 
 def shard_stem(hand: str, object_name: str, seed: int) -> str:
@@ -121,11 +126,13 @@ class GraspDataset:
         return len(self.h)
 
 
-def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalidated: bool = False) -> list:
+def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
+                    max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M) -> list:
     """Return the GraspSets of the matching shards, each cut to its valid grasps.
 
-    Validated shards keep only ``valid`` grasps. Unvalidated shards are left out unless
-    ``include_unvalidated``, then they keep their ``candidate_ok`` grasps (for development only).
+    Validated shards keep only ``valid`` grasps no deeper than ``max_penetration_m`` (physics
+    penetration; None: no cap). Unvalidated shards are left out unless ``include_unvalidated``, then they
+    keep their ``candidate_ok`` grasps (for development only).
     """
     index = read_index(root)
     hands = None if hands is None else {hand_spec(hand).name for hand in hands}
@@ -140,17 +147,25 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
         if not shard['validated'] and not include_unvalidated:
             continue
         grasps = GraspSet.load(Path(root) / shard['file'])
-        keep = grasps.extras['valid'] if shard['validated'] else grasps.extras['candidate_ok']
-        sets.append(grasps.subset(np.asarray(keep, dtype=bool)))
+        sets.append(grasps.subset(_kept(grasps, shard['validated'], max_penetration_m)))
     return sets
 
 
-def load_dataset(root, hands=None, objects=None, split=None,
-                 include_unvalidated: bool = False) -> GraspDataset:
+def _kept(grasps: GraspSet, validated: bool, max_penetration_m: float | None) -> np.ndarray:
+    if not validated:
+        return np.asarray(grasps.extras['candidate_ok'], dtype=bool)
+    keep = np.asarray(grasps.extras['valid'], dtype=bool)
+    if max_penetration_m is not None and 'physics_penetration_m' in grasps.extras:
+        keep &= np.asarray(grasps.extras['physics_penetration_m']) <= max_penetration_m
+    return keep
+
+
+def load_dataset(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
+                 max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M) -> GraspDataset:
     """Load the matching grasps with their canonical pose vectors h (see ``GraspDataset``)."""
     parts = {key: [] for key in ('hand_class', 'object_names', 'rotation', 'translation', 'h', 'mask')}
     extras = {}
-    for grasps in load_grasp_sets(root, hands, objects, split, include_unvalidated):
+    for grasps in load_grasp_sets(root, hands, objects, split, include_unvalidated, max_penetration_m):
         if len(grasps) == 0:
             continue
         model = _hand_model(grasps.hand)

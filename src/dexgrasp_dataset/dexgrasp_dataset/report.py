@@ -2,8 +2,10 @@
 
 For each hand: valid grasps per object, optimizer yield (valid / tried), valid grasps per CPU-hour, the
 paper's diversity (standard deviation of the joint angles over the valid grasps, mean over joints, rad) and
-the distribution of penetration depth of the valid grasps (physics measure, mm). Reads ``index.json`` and the
-shards; writes ``<out>/report.md`` and ``<out>/<hand>_penetration.png`` plus ``<out>/yield.png``.
+the distribution of penetration depth of the valid grasps (physics measure, mm), how many of them training
+keeps (no deeper than ``MAX_TRAINING_PENETRATION_M``) and, per training object, how many are missing to the
+target of 100. Test objects are listed apart (reference only, never trained on). Reads ``index.json`` and
+the shards; writes ``<out>/report.md`` and ``<out>/<hand>_penetration.png`` plus ``<out>/yield.png``.
 """
 import argparse
 from collections import defaultdict
@@ -14,18 +16,18 @@ import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from .dataset import read_index
+from .dataset import DEFAULT_ROOT, MAX_TRAINING_PENETRATION_M, read_index
 
 TARGET_PER_PAIR = 100
 
 
 def hand_summaries(root: Path) -> dict:
-    """Return {hand: {'objects': {name: [valid, tried]}, 'seconds', 'theta', 'penetration_m'}}.
+    """Return {hand: {'objects': {name: [valid, tried, kept]}, 'split': {name: split}, 'seconds', ...}}.
 
-    Only validated shards count.
+    ``kept`` counts the valid grasps training uses (penetration cap). Only validated shards count.
     """
-    summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0]), 'seconds': 0.0, 'theta': [],
-                                     'penetration_m': []})
+    summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0, 0]), 'split': {}, 'seconds': 0.0,
+                                     'theta': [], 'penetration_m': []})
     for shard in read_index(root)['shards']:
         if not shard.get('validated'):
             continue
@@ -34,11 +36,13 @@ def hand_summaries(root: Path) -> dict:
         counts[0] += int(shard['n_valid'])
         counts[1] += int(shard['n_tried'])
         summary['seconds'] += float(shard['seconds'])
+        summary['split'][shard['object']] = shard.get('split', 'train')
         grasps = GraspSet.load(root / shard['file'])
         valid = np.asarray(grasps.extras['valid'], dtype=bool)
         summary['theta'].append(grasps.theta[valid])
-        depth = grasps.extras.get('physics_penetration_m', grasps.extras.get('penetration_m'))
-        summary['penetration_m'].append(np.asarray(depth)[valid])
+        depth = np.asarray(grasps.extras.get('physics_penetration_m', grasps.extras.get('penetration_m')))
+        summary['penetration_m'].append(depth[valid])
+        counts[2] += int((valid & (depth <= MAX_TRAINING_PENETRATION_M)).sum())
     return summaries
 
 
@@ -50,7 +54,7 @@ def _plots(summaries: dict, out: Path) -> None:
     figure, axis = plt.subplots(figsize=(8, 3.5))
     for i, hand in enumerate(hands):
         objects = summaries[hand]['objects']
-        yields = [100.0 * v / max(1, t) for v, t in objects.values()]
+        yields = [100.0 * v / max(1, t) for v, t, _ in objects.values()]
         axis.scatter(np.full(len(yields), i) + np.linspace(-0.2, 0.2, len(yields)), yields, s=12)
     axis.set_xticks(range(len(hands)))
     axis.set_xticklabels([hand_spec(h).display_name for h in hands])
@@ -74,27 +78,38 @@ def _plots(summaries: dict, out: Path) -> None:
 def markdown(summaries: dict, root: Path) -> str:
     """Return the report's Markdown: one summary table, then per-hand object tables."""
     lines = [f'# Grasp dataset report ({root})', '',
-             '| hand | objects | valid | tried | yield % | valid / CPU-h | diversity (rad) | '
-             'penetration median / p90 (mm) | pairs with >= 100 valid |',
-             '|---|---|---|---|---|---|---|---|---|']
+             f'Training keeps the valid grasps no deeper than {MAX_TRAINING_PENETRATION_M * 1000:g} mm '
+             '(`MAX_TRAINING_PENETRATION_M`). Yield and diversity count every valid grasp.', '',
+             '| hand | objects (train + test) | valid | kept | tried | yield % | valid / CPU-h | '
+             'diversity (rad) | penetration median / p90 (mm) | train pairs with >= 100 kept |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for hand in [h for h in HAND_NAMES if h in summaries]:
         summary = summaries[hand]
-        valid = sum(v for v, _ in summary['objects'].values())
-        tried = sum(t for _, t in summary['objects'].values())
+        valid = sum(v for v, _, _ in summary['objects'].values())
+        kept = sum(k for _, _, k in summary['objects'].values())
+        tried = sum(t for _, t, _ in summary['objects'].values())
+        n_test = sum(split == 'test' for split in summary['split'].values())
         theta = np.concatenate(summary['theta'])
         depth_mm = 1000.0 * np.concatenate(summary['penetration_m'])
         diversity = float(theta.std(axis=0).mean()) if len(theta) > 1 else float('nan')
-        full = sum(v >= TARGET_PER_PAIR for v, _ in summary['objects'].values())
+        full = sum(k >= TARGET_PER_PAIR for name, (_, _, k) in summary['objects'].items()
+                   if summary['split'][name] == 'train')
         percentiles = np.percentile(depth_mm, [50, 90]) if len(depth_mm) else (np.nan, np.nan)
         per_hour = valid / max(1e-9, summary['seconds']) * 3600
-        lines.append(f'| {hand_spec(hand).display_name} | {len(summary["objects"])} | {valid} | {tried} | '
+        lines.append(f'| {hand_spec(hand).display_name} | {len(summary["objects"]) - n_test} + {n_test} | '
+                     f'{valid} | {kept} | {tried} | '
                      f'{100.0 * valid / max(1, tried):.1f} | {per_hour:.0f} | '
                      f'{diversity:.3f} | {percentiles[0]:.1f} / {percentiles[1]:.1f} | {full} |')
     lines += ['', '![yield](yield.png)', '']
     for hand in [h for h in HAND_NAMES if h in summaries]:
-        lines += [f'## {hand_spec(hand).display_name}', '', '| object | valid | tried |', '|---|---|---|']
-        for name, (valid, tried) in sorted(summaries[hand]['objects'].items()):
-            lines.append(f'| {name} | {valid} | {tried} |')
+        lines += [f'## {hand_spec(hand).display_name}', '',
+                  f'| object | split | valid | kept | tried | missing to {TARGET_PER_PAIR} kept |',
+                  '|---|---|---|---|---|---|']
+        split = summaries[hand]['split']
+        for name, (valid, tried, kept) in sorted(summaries[hand]['objects'].items(),
+                                                 key=lambda item: (split[item[0]] != 'train', item[0])):
+            missing = max(0, TARGET_PER_PAIR - kept) if split[name] == 'train' else '(test)'
+            lines.append(f'| {name} | {split[name]} | {valid} | {kept} | {tried} | {missing} |')
         lines += ['', f'![penetration]({hand}_penetration.png)', '']
     return '\n'.join(lines)
 
@@ -102,7 +117,7 @@ def markdown(summaries: dict, root: Path) -> str:
 def main(argv=None) -> int:
     """Write the report of a dataset root."""
     parser = argparse.ArgumentParser(prog='dataset_report', description=__doc__.split('\n')[0])
-    parser.add_argument('--root', type=Path, default=Path('src/dexgrasp_dataset/data'))
+    parser.add_argument('--root', type=Path, default=DEFAULT_ROOT)
     parser.add_argument('--out', type=Path, default=Path('src/dexgrasp_dataset/reports'))
     args = parser.parse_args(argv)
     summaries = hand_summaries(args.root)

@@ -11,7 +11,7 @@ from dexgrasp_hands.objects import multidex_split
 from .config import SynthesisConfig
 from .object_field import ObjectField
 from .optimizer import optimize_grasps, OptimizationResult
-from .validation import validate
+from .validation import validate, validator_settings
 
 
 @lru_cache(maxsize=8)
@@ -83,5 +83,6 @@ def synthesize_shard(hand: str, object_name: str, seed: int, config: SynthesisCo
         'mean_energy_initial': float(result.initial_energy.mean()),
         'mean_energy_final': float(result.energy.total.mean()),
         'config_tag': config.tag(), 'config': config.to_dict(),
+        'physics': validator_settings() if validated else None,
     }
     return grasps, metadata

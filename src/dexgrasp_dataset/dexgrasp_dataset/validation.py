@@ -5,9 +5,17 @@
 When no validator can be had the grasps come back with ``physics_validated`` all False and no ``valid``
 flag: unvalidated candidates are never marked valid.
 """
+from dataclasses import asdict
+import hashlib
+import json
+
 import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
+
+
+# The fields a judgement adds to a GraspSet (stripped before judging again).
+PHYSICS_KEYS = ('valid', 'displacement_m', 'physics_penetration_m', 'physics_validated')
 
 
 def find_validator():
@@ -17,6 +25,21 @@ def find_validator():
     except ImportError:
         return None
     return validate_grasp_set
+
+
+def validator_settings() -> dict | None:
+    """Return what identifies the current validator's verdicts: its protocol tag and a hash of all settings.
+
+    Stored in every shard's metadata, so ``revalidate`` can tell which shards were judged under other
+    settings. None when ``dexgrasp_physics`` is not installed.
+    """
+    try:
+        from dexgrasp_physics.params import PhysicsParams
+    except ImportError:
+        return None
+    params = PhysicsParams()
+    digest = hashlib.sha256(json.dumps(asdict(params), sort_keys=True).encode()).hexdigest()[:12]
+    return {'protocol': params.protocol_tag, 'settings_hash': digest}
 
 
 def validate(grasps: GraspSet, object_name: str, validator=None) -> GraspSet:
