@@ -27,6 +27,7 @@ setup(
             'benchmark_sampler = dexgrasp_sampler.benchmark:main',
             'train_sampler = dexgrasp_sampler.workspace:main',
             'evaluate_sampler = dexgrasp_sampler.evaluation:main',
+            'evaluation_table = dexgrasp_sampler.tables:main',
         ],
     },
 )

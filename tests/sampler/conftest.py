@@ -35,8 +35,13 @@ def synthetic_grasp_sets(seed: int = 0, random_rotation: bool = False) -> list:
     return sets
 
 
-def tiny_config(n_iterations: int = 400, **train):
-    """Return a small fullset config that trains in seconds on one CPU thread."""
+def tiny_config(n_iterations: int = 700, **train):
+    """Return a small fullset config that trains in seconds on one CPU thread.
+
+    700 iterations: at 400 the overfit test (limit 0.75) was marginal, barrett error/chance 0.69, 0.90,
+    0.73 for training seeds 0, 1, 2 before the issue-5 changes and 0.92, 0.83, 0.86 after; at 700 it is
+    0.61, 0.66, 0.61.
+    """
     from dexgrasp_sampler.config import ablation_config, DiffusionConfig, ModelConfig, TrainConfig
     model = replace(ModelConfig(), width=64, n_layers=2, object_points=256, object_centroids=16)
     train_config = TrainConfig(**dict(dict(n_iterations=n_iterations, batch_size=16, lr=3e-3, ema_decay=0.9,

@@ -3,7 +3,8 @@
 Service ``/dexgrasp/validate_grasps`` (dexgrasp_msgs/ValidateGrasps), and a topic mode: the latest object
 cloud from ``/dexgrasp/object_cloud`` (PointCloud2) is used to validate every GraspArray arriving on
 ``/dexgrasp/grasp_candidates``; the result goes to ``/dexgrasp/validated_grasps`` (valid ones flagged,
-quality filled). Bad input is answered with success=false and a message; the node keeps serving.
+quality filled). Bad input is answered with success=false and a message (topic mode: a warning on /rosout
+naming the request id, and no output); the node keeps serving.
 """
 import time
 
@@ -167,8 +168,10 @@ class PhysicsNode(Node):
     def _on_candidates(self, msg: GraspArray) -> None:
         try:
             validated, result = self._validate(msg, self._latest_cloud, None)
-        except Exception as error:  # a topic has no one to answer: log and drop the batch
-            self.get_logger().warn(f'dropped {len(msg.grasps)} candidates: {error}')
+        except Exception as error:  # a topic has no one to answer: log (to /rosout) and drop the batch
+            # The request id lets a sender find the reason of its own batch among the node's log lines.
+            self.get_logger().warn(f'dropped {len(msg.grasps)} candidates of request {msg.request_id!r}: '
+                                   f'{error}')
             return
         self._publisher.publish(validated)
 

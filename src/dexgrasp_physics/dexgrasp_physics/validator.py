@@ -111,12 +111,14 @@ class PhysicsValidator:
         refined = config
         if params.refinement.enabled:
             refined = refine_grasps(hand_model, config, target.geometry, params.refinement).config
-        outcomes = self.pool.run(hand_model.name, hand_model.joint_names, target.pieces, params, config,
-                                 refined, record_trajectories)
-        settled = np.stack([o.settled_config for o in outcomes])
+        pending = self.pool.submit(hand_model.name, hand_model.joint_names, target.pieces, params, config,
+                                   refined, record_trajectories)
         # The paper's collision depth is that of the refined grasp (which includes the refinement's
         # deliberate squeeze of press_depth_m); where the controller actually holds it is kept beside it.
+        # Measured while the workers simulate: this process would otherwise only wait.
         penetration = penetration_depth(hand_model, refined, target.geometry)
+        outcomes = pending.result()
+        settled = np.stack([o.settled_config for o in outcomes])
         result = _result_set(grasps, refined, outcomes, penetration, params)
         result.extras['settled_penetration_m'] = penetration_depth(hand_model, settled, target.geometry)
         details = ValidationDetails(config, refined, settled, [o.trajectory_m for o in outcomes],

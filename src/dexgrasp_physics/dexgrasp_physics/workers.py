@@ -1,7 +1,8 @@
 """Simulation of many grasps in worker processes, each keeping its compiled (hand, object) models.
 
 Refinement and penetration are batched torch/Open3D work done once in the calling process; only the MuJoCo
-part (milliseconds per grasp, single-threaded) is spread over processes. Workers are started with
+part (milliseconds per grasp, single-threaded) is spread over processes, and ``submit`` returns at once so
+that the caller measures penetration while the workers simulate. Workers are started with
 ``spawn``: the node's process has DDS threads, and forking a threaded process is unsafe.
 """
 from concurrent.futures import ProcessPoolExecutor
@@ -18,6 +19,7 @@ from .simulate import run_acceleration_test
 
 _SCENES = {}          # per process: (hand, mesh hash, model settings) -> GraspScene
 MAX_CACHED_SCENES = 32
+CHUNKS_PER_WORKER = 4
 
 
 def _scene(hand: str, joint_names: tuple, pieces: ConvexPieces, params: PhysicsParams) -> GraspScene:
@@ -44,6 +46,19 @@ def _quiet_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class PendingOutcomes:
+    """Outcomes being simulated: futures of the workers' chunks, or the finished list of an in-process run."""
+
+    def __init__(self, chunks: list):
+        """Keep the chunks in input order (futures or lists)."""
+        self._chunks = chunks
+
+    def result(self) -> list:
+        """Wait for every chunk; return the SimulationOutcomes in input order."""
+        return [outcome for chunk in self._chunks
+                for outcome in (chunk if isinstance(chunk, list) else chunk.result())]
+
+
 class SimulationPool:
     """``workers`` processes (1: run in this process), used for every call until closed."""
 
@@ -53,18 +68,24 @@ class SimulationPool:
         self._executor = None
 
     def run(self, hand, joint_names, pieces, params, configs, targets, record=False) -> list:
-        """Simulate all grasps, split into one contiguous chunk per worker; outcomes in input order."""
+        """Simulate all grasps; outcomes in input order (``submit(...).result()``)."""
+        return self.submit(hand, joint_names, pieces, params, configs, targets, record).result()
+
+    def submit(self, hand, joint_names, pieces, params, configs, targets, record=False) -> 'PendingOutcomes':
+        """Start simulating all grasps and return at once, so the caller can work meanwhile."""
         n = len(configs)
         if self.workers == 1 or n < 2:
-            return simulate_chunk(hand, tuple(joint_names), pieces, params, configs, targets, record)
+            chunk = simulate_chunk(hand, tuple(joint_names), pieces, params, configs, targets, record)
+            return PendingOutcomes([chunk])
         if self._executor is None:
             context = multiprocessing.get_context('spawn')
             self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker)
-        bounds = np.linspace(0, n, min(n, self.workers * 2) + 1).astype(int)
-        futures = [self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces, params,
-                                         configs[a:b], targets[a:b], record)
-                   for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        return [outcome for future in futures for outcome in future.result()]
+        # A holding grasp costs the full 6 x 60 control steps, a dropped one a fraction of it: several small
+        # chunks per worker keep both busy to the end (a chunk costs ~1 ms to send; scenes stay cached).
+        bounds = np.linspace(0, n, min(n, self.workers * CHUNKS_PER_WORKER) + 1).astype(int)
+        return PendingOutcomes([self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces,
+                                                      params, configs[a:b], targets[a:b], record)
+                                for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
 
     def close(self) -> None:
         """Stop the worker processes."""

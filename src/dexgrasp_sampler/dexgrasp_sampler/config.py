@@ -28,6 +28,7 @@ class ModelConfig:
     hand_points: int = 64             # fixed FPS subset of the hand surface, posed by FK at every step
     hand_centroids: int = 16          # set-abstraction centroids = hand tokens
     hand_neighbours: int = 8
+    hand_mlp_hidden: tuple = (64,)    # hidden widths of the hand set-abstraction MLP (run at every step)
     point_scale_m: float = 0.15       # point coordinates are divided by this before the encoders
     use_mask: bool = True
     use_class: bool = True
@@ -89,6 +90,7 @@ class SamplerConfig:
     def from_dict(cls, data: dict) -> 'SamplerConfig':
         """Rebuild a config written by ``to_dict``; unknown keys are an error."""
         def build(kind, values):
+            values = dict(_legacy_defaults(kind, values), **values)
             known = {f.name for f in fields(kind)}
             unknown = sorted(set(values) - known)
             if unknown:
@@ -98,6 +100,13 @@ class SamplerConfig:
         return cls(ablation=data['ablation'], model=build(ModelConfig, data['model']),
                    diffusion=build(DiffusionConfig, data['diffusion']),
                    train=build(TrainConfig, data['train']))
+
+
+def _legacy_defaults(kind, values: dict) -> dict:
+    """Values of keys that older checkpoints lack, chosen so that they rebuild the network they were."""
+    if kind is ModelConfig and 'hand_mlp_hidden' not in values:
+        return {'hand_mlp_hidden': (values.get('width', ModelConfig.width),) * 2}    # before: (W, W)
+    return {}
 
 
 _ABLATION_FLAGS = {

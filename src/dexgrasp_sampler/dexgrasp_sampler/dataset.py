@@ -38,16 +38,25 @@ class TrainingData:
         """Return the number of grasps."""
         return len(self.h)
 
-    def batch(self, index: np.ndarray, device='cpu') -> dict:
-        """Return a training batch: canonical h, mask, class and the object cloud rotated by R^T."""
+    def batch(self, index: np.ndarray, device='cpu', object_neighbours: list | None = None) -> dict:
+        """Return a training batch: canonical h, mask, class and the object cloud rotated by R^T.
+
+        ``object_neighbours``: the object encoder's k-NN indices of every object cloud (one tensor
+        (n_objects, S, k) per level, ``PointCloudEncoder.neighbours(object_clouds)``); rotating a cloud
+        keeps them, so each grasp's are looked up instead of searched again.
+        """
         rotation = torch.as_tensor(self.rotation[index], dtype=torch.float32)
-        clouds = torch.as_tensor(self.object_clouds[self.object_index[index]], dtype=torch.float32)
-        return {
+        objects = torch.as_tensor(self.object_index[index])
+        clouds = torch.as_tensor(self.object_clouds, dtype=torch.float32)[objects]
+        batch = {
             'h': torch.as_tensor(self.h[index], dtype=torch.float32).to(device),
             'mask': torch.as_tensor(self.mask[index], dtype=torch.float32).to(device),
             'hand_class': torch.as_tensor(self.hand_class[index], dtype=torch.long).to(device),
             'object_points': torch.einsum('bji,bnj->bni', rotation, clouds).to(device),
         }
+        if object_neighbours is not None:
+            batch['object_neighbours'] = [level[objects.to(level.device)] for level in object_neighbours]
+        return batch
 
 
 def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:

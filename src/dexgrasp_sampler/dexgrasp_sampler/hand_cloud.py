@@ -4,6 +4,7 @@ Cheap on a CPU by design: ``hand_points`` (64 by default) points per hand, chose
 sampling (fpsample) on the hand at its rest configuration and stored in FPS order (the first S are the
 set-abstraction centroids); at each denoising step one batched FK per hand in the batch poses them.
 """
+from dataclasses import dataclass
 from functools import lru_cache
 
 import torch
@@ -22,6 +23,17 @@ def hand_model(name: str) -> HandModel:
     return HandModel(hand_spec(name).name, n_surface_points=_SURFACE_POINTS, seed=0)
 
 
+@dataclass(frozen=True)
+class HandSubset:
+    """One hand's fixed point subset, stored so that posing it needs only the FK of its links."""
+
+    index: torch.Tensor           # (K,) into the hand's surface points
+    labels: torch.Tensor          # (K,) finger labels scaled to [0, 1]
+    frames: torch.Tensor          # (L,) chain frame indices of the links that carry subset points
+    slot: torch.Tensor            # (K,) which of those L links carries each point
+    local: torch.Tensor           # (K, 3) points in their link's frame
+
+
 class HandCloudBank:
     """Poses the hand point subsets of any mix of hands: ``points(h, hand_class)`` -> (B, K, 4)."""
 
@@ -34,8 +46,8 @@ class HandCloudBank:
         """Return the HandModel of a class id."""
         return hand_model(HAND_NAMES[class_id])
 
-    def subset(self, class_id: int):
-        """Return (surface indices (K,), finger labels (K,) scaled to [0, 1]) of one hand."""
+    def subset(self, class_id: int) -> HandSubset:
+        """Return the HandSubset of one hand (FPS over its surface at the rest configuration)."""
         if class_id not in self._subsets:
             model = self.model(class_id)
             rest = torch.zeros(1, 6 + model.dof)
@@ -43,21 +55,35 @@ class HandCloudBank:
             points = model.surface_cloud(rest).points[0].numpy()
             index = torch.as_tensor(fps_order(points, self.n_points))
             labels = model.surface_finger_labels[index].float() / MAX_FINGER_LABEL
-            self._subsets[class_id] = (index, labels)
+            links, slot = model.surface_link_index[index].unique(return_inverse=True)
+            names = [model.collision_links[i] for i in links]
+            frames = torch.as_tensor(model.chain.get_frame_indices(*names))
+            local = model.surface_points_local[index]
+            self._subsets[class_id] = HandSubset(index, labels, frames, slot, local)
         return self._subsets[class_id]
+
+    def _posed(self, class_id: int, h: torch.Tensor) -> torch.Tensor:
+        """Posed subset points (b, K, 3) of poses h (b, 27) of one hand (identity base rotation)."""
+        model, subset = self.model(class_id), self.subset(class_id)
+        config = torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + model.dof]], dim=1)
+        config = config.to(device=model.device, dtype=model.dtype)
+        # FK of every frame in one call, then only the links that carry points (a Python dict per frame
+        # in HandModel.link_transforms costs more than the FK itself at these sizes)
+        transforms = model.chain.forward_kinematics_tensor(config)[subset.frames][subset.slot]  # (K, b, 4, 4)
+        cloud = torch.einsum('kbij,kj->bki', transforms[..., :3, :3], subset.local)
+        return cloud + transforms[..., :3, 3].transpose(0, 1)
 
     @torch.no_grad()
     def points(self, h: torch.Tensor, hand_class: torch.Tensor) -> torch.Tensor:
         """Hand clouds (B, K, 4) (xyz metres, label) of poses h (B, 27) with identity base rotation."""
+        classes = hand_class.unique().tolist()
+        if len(classes) == 1:                       # sampling: one hand, no scatter
+            subset = self.subset(classes[0])
+            labels = subset.labels.to(h).expand(len(h), -1).unsqueeze(-1)
+            return torch.cat([self._posed(classes[0], h).to(h), labels], dim=-1)
         out = h.new_zeros(h.shape[0], self.n_points, 4)
-        for class_id in hand_class.unique().tolist():
+        for class_id in classes:
             rows = (hand_class == class_id).nonzero().squeeze(1)
-            model = self.model(class_id)
-            index, labels = self.subset(class_id)
-            config = torch.cat([h[rows, :3], h.new_zeros(len(rows), 3), h[rows, 3:3 + model.dof]], dim=1)
-            config = config.to(device=model.device, dtype=model.dtype)
-            transforms = model.link_transforms(config)[:, model.surface_link_index[index]]   # (b, K, 4, 4)
-            cloud = torch.einsum('bkij,kj->bki', transforms[..., :3, :3], model.surface_points_local[index])
-            out[rows, :, :3] = (cloud + transforms[..., :3, 3]).to(out)
-            out[rows, :, 3] = labels.to(out)
+            out[rows, :, :3] = self._posed(class_id, h[rows]).to(out)
+            out[rows, :, 3] = self.subset(class_id).labels.to(out)
         return out

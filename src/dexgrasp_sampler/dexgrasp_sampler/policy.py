@@ -65,7 +65,8 @@ class MultiHandDiffuser(nn.Module):
         """Masked L1 noise-prediction loss, mean over real entries: sum |M (eps_hat - eps)| / sum M.
 
         batch: ``h`` (B, 27) canonical poses (metres, radians), ``mask`` (B, 27), ``hand_class`` (B,),
-        ``object_points`` (B, N, 3) in the same rotated frame, FPS order. Padded entries of ``h`` play no
+        ``object_points`` (B, N, 3) in the same rotated frame, FPS order; optional ``object_neighbours``
+        (the object encoder's k-NN indices, see ``TrainingData.batch``). Padded entries of ``h`` play no
         role.
         """
         mask, hand_class = batch['mask'], batch['hand_class']
@@ -74,12 +75,12 @@ class MultiHandDiffuser(nn.Module):
         timesteps = torch.randint(0, self.scheduler.n_steps, (len(x0),), generator=generator).to(device)
         noise = torch.randn(x0.shape, generator=generator).to(device) * mask
         x_t = self.scheduler.add_noise(x0, noise, timesteps) * mask
-        object_tokens = self.network.encode_object(batch['object_points'])
+        condition = self.network.object_condition(batch['object_points'], batch.get('object_neighbours'))
         hand_points = self._hand_points(x_t, hand_class)
-        eps = self.network(x_t, timesteps, mask, hand_class, object_tokens, hand_points)
+        eps = self.network(x_t, timesteps, mask, hand_class, condition, hand_points)
         return (mask * (eps - noise).abs()).sum() / mask.sum()
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict(self, obs: dict) -> dict:
         """Sample grasps for one object cloud and one hand.
 
@@ -103,16 +104,19 @@ class MultiHandDiffuser(nn.Module):
         hand_class = torch.full((n,), spec.class_id, dtype=torch.long, device=device)
         mask = self.normalizer.joint_mask[hand_class]
         object_points = torch.as_tensor(obs['object_points'], dtype=torch.float32, device=device)
-        object_tokens = self.network.encode_object(rotate_into_grasp_frame(object_points, rotation))
+        # the n rotated copies of the cloud have the same k-NN: one search on the cloud as given
+        neighbours = self.network.object_encoder.neighbours(object_points.unsqueeze(0))
+        rotated = rotate_into_grasp_frame(object_points, rotation)
+        condition = self.network.object_condition(rotated, neighbours)
         x = torch.randn((n, mask.shape[1]), generator=generator).to(device) * mask
         if kind == 'ddpm':
             for t in range(self.scheduler.n_steps - 1, -1, -1):
-                eps = self._eps(x, t, mask, hand_class, object_tokens)
+                eps = self._eps(x, t, mask, hand_class, condition)
                 x = self.scheduler.ddpm_step(eps, t, x, generator) * mask
         else:
             timesteps = self.scheduler.ddim_timesteps(int(obs.get('steps', 10)))
             for t, t_previous in zip(timesteps, timesteps[1:] + [-1]):
-                eps = self._eps(x, t, mask, hand_class, object_tokens)
+                eps = self._eps(x, t, mask, hand_class, condition)
                 x = self.scheduler.ddim_step(eps, t, t_previous, x) * mask
         h = self.normalizer.clamp(self.normalizer.denormalize(x, hand_class), hand_class)
         dof = int(mask[0].sum().item()) - 3
@@ -120,6 +124,6 @@ class MultiHandDiffuser(nn.Module):
         return {'hand': spec.name, 'rotation': rotation, 'translation': translation, 'theta': h[:, 3:3 + dof],
                 'h_canonical': h}
 
-    def _eps(self, x, t: int, mask, hand_class, object_tokens):
+    def _eps(self, x, t: int, mask, hand_class, condition):
         timesteps = torch.full((len(x),), t, dtype=torch.long, device=x.device)
-        return self.network(x, timesteps, mask, hand_class, object_tokens, self._hand_points(x, hand_class))
+        return self.network(x, timesteps, mask, hand_class, condition, self._hand_points(x, hand_class))

@@ -137,10 +137,12 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
         from tqdm import tqdm
         bar = tqdm(total=tc.n_iterations, initial=start, unit='it', desc=f'train {config.ablation}')
     extra = {'hardware': _hardware(device), 'world_size': world}
+    neighbours = policy.network.object_encoder.neighbours(
+        torch.as_tensor(data.object_clouds, dtype=torch.float32, device=device))   # once, not per batch
     for iteration in range(start + 1, tc.n_iterations + 1):
         index = rng.integers(0, len(data), per_rank)
         policy.loss_generator = generator
-        loss = model(data.batch(index, device))        # through the DDP wrapper: gradients all-reduced
+        loss = model(data.batch(index, device, neighbours))   # through the DDP wrapper: gradients all-reduced
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

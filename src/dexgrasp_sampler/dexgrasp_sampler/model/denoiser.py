@@ -9,6 +9,7 @@ import math
 
 import torch
 from torch import nn
+import torch.nn.functional as F
 
 from dexgrasp_hands.hand_specs import HAND_NAMES, POSE_DIM
 
@@ -25,7 +26,12 @@ def timestep_features(timesteps: torch.Tensor, width: int) -> torch.Tensor:
 
 
 class CrossAttention(nn.Module):
-    """Pre-norm residual cross-attention from the pose token to a set of condition tokens."""
+    """Pre-norm residual cross-attention from the pose token to a set of condition tokens.
+
+    The parameters are those of ``nn.MultiheadAttention`` (so checkpoints keep their keys), but keys and
+    values are a separate step (``keys_values``): the object's are computed once per sampling call instead
+    of at every denoising step.
+    """
 
     def __init__(self, width: int, n_heads: int):
         """Build the attention and its norms."""
@@ -34,11 +40,23 @@ class CrossAttention(nn.Module):
         self.norm_tokens = nn.LayerNorm(width)
         self.attention = nn.MultiheadAttention(width, n_heads, batch_first=True)
 
-    def forward(self, pose: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
-        """Return pose (B, 1, W) updated by attending over tokens (B, S, W)."""
-        keys = self.norm_tokens(tokens)
-        attended, _ = self.attention(self.norm_query(pose), keys, keys, need_weights=False)
-        return pose + attended
+    def keys_values(self, tokens: torch.Tensor):
+        """Return keys and values (B, H, S, W / H) of condition tokens (B, S, W)."""
+        attention, width = self.attention, self.attention.embed_dim
+        kv = F.linear(self.norm_tokens(tokens), attention.in_proj_weight[width:],
+                      attention.in_proj_bias[width:])
+        batch, n_tokens = kv.shape[:2]
+        kv = kv.view(batch, n_tokens, 2, attention.num_heads, attention.head_dim).permute(2, 0, 3, 1, 4)
+        return kv[0], kv[1]
+
+    def forward(self, pose: torch.Tensor, keys_values) -> torch.Tensor:
+        """Return pose (B, 1, W) updated by attending over the tokens of ``keys_values()``."""
+        attention, width = self.attention, self.attention.embed_dim
+        query = F.linear(self.norm_query(pose), attention.in_proj_weight[:width],
+                         attention.in_proj_bias[:width])
+        query = query.view(len(pose), 1, attention.num_heads, attention.head_dim).transpose(1, 2)
+        attended = F.scaled_dot_product_attention(query, *keys_values)                   # (B, H, 1, d)
+        return pose + attention.out_proj(attended.transpose(1, 2).reshape(len(pose), 1, width))
 
 
 class DenoiserBlock(nn.Module):
@@ -53,12 +71,12 @@ class DenoiserBlock(nn.Module):
         self.norm = nn.LayerNorm(width)
         self.mlp = mlp([width, 4 * width, width])
 
-    def forward(self, pose, time_embedding, object_tokens, hand_tokens):
-        """Update the pose token (B, 1, W)."""
+    def forward(self, pose, time_embedding, object_keys_values, hand_tokens):
+        """Update the pose token (B, 1, W); the object enters as this block's precomputed keys/values."""
         pose = pose + self.time(time_embedding).unsqueeze(1)
-        pose = self.object_attention(pose, object_tokens)
+        pose = self.object_attention(pose, object_keys_values)
         if self.hand_attention is not None:
-            pose = self.hand_attention(pose, hand_tokens)
+            pose = self.hand_attention(pose, self.hand_attention.keys_values(hand_tokens))
         return pose + self.mlp(self.norm(pose))
 
 
@@ -82,15 +100,24 @@ class MultiHandDenoiser(nn.Module):
         if config.use_hand_cloud:
             hand_features = 1 if config.use_finger_labels else 0
             self.hand_encoder = PointCloudEncoder(config.hand_centroids, config.hand_neighbours,
-                                                  hand_features, width, 1)
+                                                  hand_features, width, 1, config.hand_mlp_hidden)
         self.blocks = nn.ModuleList(DenoiserBlock(width, config.n_heads, config.use_hand_cloud)
                                     for _ in range(config.n_layers))
         self.out_norm = nn.LayerNorm(width)
         self.out = nn.Linear(width, POSE_DIM)
 
-    def encode_object(self, object_points: torch.Tensor) -> torch.Tensor:
-        """Object tokens (B, S, W) of clouds (B, N, 3) in FPS order, metres; computed once per sampling."""
-        return self.object_encoder(object_points / self.config.point_scale_m)
+    def encode_object(self, object_points: torch.Tensor, neighbours: list | None = None) -> torch.Tensor:
+        """Object tokens (B, S, W) of clouds (B, N, 3) in FPS order, metres; computed once per sampling.
+
+        ``neighbours``: the encoder's k-NN indices (``object_encoder.neighbours``), shared when the clouds
+        are rotations of one cloud.
+        """
+        return self.object_encoder(object_points / self.config.point_scale_m, None, neighbours)
+
+    def object_condition(self, object_points: torch.Tensor, neighbours: list | None = None) -> list:
+        """Per block, the keys/values of the object tokens: all that the steps need of the object."""
+        tokens = self.encode_object(object_points, neighbours)
+        return [block.object_attention.keys_values(tokens) for block in self.blocks]
 
     def encode_hand(self, hand_points: torch.Tensor) -> torch.Tensor:
         """Hand tokens (B, S, W) of hand clouds (B, K, 4): xyz in metres (FPS order) and the finger label."""
@@ -99,9 +126,12 @@ class MultiHandDenoiser(nn.Module):
         return self.hand_encoder(xyz, labels)
 
     def forward(self, x_t: torch.Tensor, timesteps: torch.Tensor, mask: torch.Tensor,
-                hand_class: torch.Tensor, object_tokens: torch.Tensor,
+                hand_class: torch.Tensor, object_condition: list,
                 hand_points: torch.Tensor | None = None) -> torch.Tensor:
-        """Predict the noise (B, 27) of x_t (B, 27); padded entries of the input are ignored (masked)."""
+        """Predict the noise (B, 27) of x_t (B, 27); padded entries of the input are ignored (masked).
+
+        ``object_condition``: ``object_condition(object_points)``, computed once per batch or sampling.
+        """
         pose = self.pose_in(x_t * mask)
         if self.mask_mlp is not None:
             pose = pose + self.mask_mlp(mask)
@@ -110,6 +140,6 @@ class MultiHandDenoiser(nn.Module):
         pose = self.fuse(pose).unsqueeze(1)
         time_embedding = self.time_mlp(timestep_features(timesteps, self.config.width))
         hand_tokens = self.encode_hand(hand_points) if self.config.use_hand_cloud else None
-        for block in self.blocks:
-            pose = block(pose, time_embedding, object_tokens, hand_tokens)
+        for block, object_keys_values in zip(self.blocks, object_condition):
+            pose = block(pose, time_embedding, object_keys_values, hand_tokens)
         return self.out(self.out_norm(pose.squeeze(1))) * mask

@@ -1,0 +1,32 @@
+"""Evaluations saved apart come back as rows of one table; rows judged differently are refused."""
+import pytest
+
+from dexgrasp_sampler import tables
+from dexgrasp_sampler.evaluation import report, save
+from test_evaluation import _result
+
+
+def _saved(folder, name, successes, n_per_object=2):
+    results = [_result(successes, [[0.0], [1.0]], [0.0, 0.001], hand='allegro')]
+    save([report(name, results, {'n_per_object': n_per_object, 'seed': 0}, bootstrap=20)], folder)
+    return folder / 'results.json'
+
+
+def test_rows_from_several_evaluations_make_one_table(tmp_path):
+    first = _saved(tmp_path / 'a', 'fullset', [True, True])
+    second = _saved(tmp_path / 'b', 'pc', [True, False])
+    assert tables.main([f'T=100={first}', str(second), '--out', str(tmp_path / 'table')]) == 0
+    table = (tmp_path / 'table' / 'table.md').read_text()
+    assert '| T=100 | 100.00' in table and '| pc | 50.00' in table
+    rows = tables.load_rows([str(tmp_path / 'table' / 'results.json')])
+    assert [row.model for row in rows] == ['T=100', 'pc']
+    assert rows[1].per_hand['allegro'].success_pct.value == 50.0
+
+
+def test_rows_with_different_protocols_are_refused(tmp_path, capsys):
+    first = _saved(tmp_path / 'a', 'fullset', [True, True], n_per_object=2)
+    second = _saved(tmp_path / 'b', 'pc', [True, False], n_per_object=64)
+    assert tables.main([str(first), str(second), '--out', str(tmp_path / 'table')]) == 2
+    assert "differ in 'n_per_object'" in capsys.readouterr().err
+    with pytest.raises(ValueError):
+        tables.check_comparable(tables.load_rows([str(first), str(second)]))
