@@ -5,7 +5,7 @@ import torch
 from dexgrasp_hands.hand_specs import HAND_NAMES
 
 from dexgrasp_dataset.config import SynthesisConfig
-from dexgrasp_dataset.initialization import APPROACH_AXIS, initial_configs
+from dexgrasp_dataset.initialization import approach_axis, initial_configs
 from dexgrasp_dataset.optimizer import optimize_grasps
 from dexgrasp_dataset.synthesis import cached_hand_model
 
@@ -25,7 +25,7 @@ def test_initialization_faces_the_palm_to_the_object(sphere_field):
     model = cached_hand_model('allegro', 1024)
     config = initial_configs(model, sphere_field, 16, torch.Generator().manual_seed(0))
     rotation, translation, _ = model.pose_from_config(config)
-    approach = torch.einsum('bij,j->bi', rotation, torch.tensor(APPROACH_AXIS['allegro']))
+    approach = torch.einsum('bij,j->bi', rotation, approach_axis(model))
     to_object = -translation / translation.norm(dim=-1, keepdim=True)
     assert (approach * to_object).sum(-1).mean() > 0.5
 

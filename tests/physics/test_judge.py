@@ -60,8 +60,9 @@ def test_same_grasps_same_verdicts(validator, cylinder_target, closed_grasps, cl
 def test_deep_sunk_grasp_reports_its_penetration(validator, cylinder_target, closed_grasps, closed_result):
     index = int(np.flatnonzero(closed_result[0].extras['valid'])[0])
     sunk = closed_grasps.subset([index])
-    towards_axis = -sunk.translation[0] * np.array([1.0, 1.0, 0.0])
-    sunk.translation[0] += 0.025 * towards_axis / np.linalg.norm(towards_axis)   # 2.5 cm into the cylinder
+    hand = validator.hand_model('ezgripper')
+    pads = hand.contact_candidates(hand.config_from_grasp_set(sunk))[0].mean(0).numpy()
+    sunk.translation[0] += 0.025 * -pads / np.linalg.norm(pads)   # pads 2.5 cm toward the cylinder's centre
     result, _ = validator.validate(sunk, cylinder_target, params=PhysicsParams().with_changes(
         refinement__enabled=False))
     assert result.extras['penetration_m'][0] > 0.005
@@ -84,3 +85,13 @@ def test_random_rotations_give_a_set_of_both_verdicts(closed_result):
     valid = closed_result[0].extras['valid']
     assert 0 < valid.sum() < len(valid)
     assert Rotation.from_matrix(closed_result[0].rotation).magnitude().std() > 0
+
+
+def test_shadowhand_closing_grasp_comes_in_palm_first_and_opposes_the_thumb(validator):
+    from dexgrasp_physics.synthetic import _grasp_frame, _open_and_closed
+    hand = validator.hand_model('shadowhand')
+    opened, closed = _open_and_closed(hand)
+    _, back_off = _grasp_frame(hand, opened, closed)
+    np.testing.assert_allclose(back_off, [0.0, 1.0, 0.0], atol=1e-6)    # behind the palm, not the wrist
+    thumb_opposition = hand.joint_names.index('THJ4')
+    assert closed[thumb_opposition] == hand.upper[thumb_opposition] > opened[thumb_opposition]

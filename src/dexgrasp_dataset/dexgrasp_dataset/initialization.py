@@ -1,9 +1,10 @@
 """Starting grasps: the open hand in front of the object's convex hull, palm toward it (after DexGraspNet).
 
 For each candidate a point p on the convex hull is drawn with its outward normal n; the hand's approach
-axis is aimed at the object along -n jittered within a cone, turned by a random angle about that axis, and
-the hand's grasp point (the centroid of its finger pads in the pre-grasp posture) is put a random distance
-back from p. Flexion joints start near the pre-grasp (open) posture, abduction joints at random spreads.
+axis (``HandSpec.approach_axis``) is aimed at the object along -n jittered within a cone, turned by a random
+angle about that axis, and the hand's grasp point (the centroid of its finger pads in the pre-grasp posture)
+is put a random distance back from p. Flexion joints start near the pre-grasp (open) posture, abduction
+joints at random spreads.
 """
 import math
 
@@ -13,17 +14,6 @@ import trimesh
 
 from .config import InitSettings
 from .object_field import ObjectField
-
-# The direction in the hand's base frame that the palm faces (the way the hand approaches an object),
-# read off the hand models: the mean finger-pad normal of the open hand, or the finger direction for the
-# grippers whose pads face each other. TODO(dexgrasp_hands): a field of HandSpec.
-APPROACH_AXIS = {
-    'ezgripper': (1.0, 0.0, 0.0),
-    'barrett': (0.0, 0.0, 1.0),
-    'robotiq_3finger': (0.0, 0.0, 1.0),
-    'allegro': (1.0, 0.0, 0.0),
-    'shadowhand': (0.0, -1.0, 0.0),
-}
 
 
 def _axis_angle_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
@@ -49,12 +39,21 @@ def rotation_aligning(source: torch.Tensor, target: torch.Tensor) -> torch.Tenso
     return _axis_angle_matrix(axis, torch.atan2(sin, cos))
 
 
-def grasp_point(hand_model) -> torch.Tensor:
-    """Centroid (3,) of the finger pads in the base frame, open (pre-grasp) posture."""
+def _open_config(hand_model) -> torch.Tensor:
+    """Return the open (pre-grasp) hand at the origin, unrotated: (1, 6 + dof)."""
     theta = hand_model.pregrasp_theta(hand_model.clamp_theta(torch.zeros(1, hand_model.dof,
                                                                          dtype=hand_model.dtype)))
-    config = torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), theta], dim=-1)
-    return hand_model.contact_candidates(config)[0].mean(dim=0).detach()
+    return torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), theta], dim=-1)
+
+
+def grasp_point(hand_model) -> torch.Tensor:
+    """Centroid (3,) of the finger pads in the base frame, open (pre-grasp) posture."""
+    return hand_model.contact_candidates(_open_config(hand_model))[0].mean(dim=0).detach()
+
+
+def approach_axis(hand_model) -> torch.Tensor:
+    """Return the direction (3,) the open hand's palm faces, in the base frame (HandSpec's axis)."""
+    return hand_model.approach_axis(_open_config(hand_model))[0].detach()
 
 
 def initial_configs(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
@@ -75,7 +74,7 @@ def initial_configs(hand_model, object_field: ObjectField, batch: int, generator
     perpendicular = perpendicular / perpendicular.norm(dim=-1, keepdim=True).clamp(min=1e-9)
     tilt = _axis_angle_matrix(perpendicular, uniform(batch) * settings.cone_angle_rad)
     approach = torch.einsum('bij,bj->bi', tilt, -n)
-    axis = torch.tensor(APPROACH_AXIS[hand_model.name], dtype=dtype)
+    axis = approach_axis(hand_model)
     roll = _axis_angle_matrix(approach, uniform(batch) * 2 * math.pi)
     rotation = roll @ rotation_aligning(axis, approach)
     distance_range = settings.distance_upper_m - settings.distance_lower_m

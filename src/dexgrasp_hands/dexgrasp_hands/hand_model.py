@@ -71,6 +71,9 @@ class HandModel:
         self.upper = torch.as_tensor(upper[6:], device=self.device, dtype=dtype)
         self.mask = torch.zeros(POSE_DIM, device=self.device, dtype=dtype)
         self.mask[:3 + self.dof] = 1.0
+        # +1 / -1: the direction that closes each flexion joint; 0 for spread joints (HandSpec's table)
+        self.closing_signs = torch.tensor([self.spec.closing_sign(name) for name in self.joint_names],
+                                          device=self.device, dtype=dtype)
         self._build_surface(n_surface_points, seed)
 
     # ------------------------------------------------------------------ conversions
@@ -144,11 +147,16 @@ class HandModel:
         return self.lower + (theta_normalized + 1.0) * 0.5 * (self.upper - self.lower)
 
     def pregrasp_theta(self, theta: torch.Tensor) -> torch.Tensor:
-        """Return the opened posture for the approach: flexion joints to their open end, spreads kept."""
-        opened = self.clamp_theta(torch.zeros_like(theta))
-        keep = torch.tensor([name in self.spec.abduction_joints for name in self.joint_names],
-                            device=theta.device)
-        return torch.where(keep, theta, opened)
+        """Return the opened posture for the approach: flexion joints opened to straight, spreads kept.
+
+        A flexion joint goes to 0 (the straight finger in every URDF here, clamped to the limits) unless
+        the grasp has it open further than that, so the approach never closes a finger past the grasp.
+        Which side is "open" is the joint's closing sign: on the Robotiq-3F it is the positive side.
+        """
+        straight = self.clamp_theta(torch.zeros_like(theta))
+        signs = self.closing_signs.to(theta.device, theta.dtype)
+        opened = torch.where(signs > 0, torch.minimum(theta, straight), torch.maximum(theta, straight))
+        return torch.where(signs == 0, theta, opened)
 
     def random_theta(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """Uniformly random joint angles within the limits (B, dof)."""
@@ -174,6 +182,14 @@ class HandModel:
         """Return the posed finger-pad points (B, K, 3), the candidates for contacts."""
         cloud = self.surface_cloud(config)
         return cloud.points[:, self.contact_candidate_index]
+
+    def approach_axis(self, config: torch.Tensor) -> torch.Tensor:
+        """Return the unit direction (B, 3) the palm faces, the way the hand approaches an object."""
+        _check_tensor('config', config, (6 + self.dof,))
+        frames = self.chain.forward_kinematics(config, frame_indices=self._palm_frame_index)
+        palm = frames[self.spec.palm_link]
+        axis = torch.as_tensor(self.spec.approach_axis, device=self.device, dtype=self.dtype)
+        return palm.get_matrix()[:, :3, :3] @ axis
 
     def signed_distance_to_hand(self, points: torch.Tensor, config: torch.Tensor) -> torch.Tensor:
         """Signed distance (B, M) of points (B, M, 3) to the posed hand: positive outside, negative inside.
@@ -229,6 +245,7 @@ class HandModel:
         self.collision_links = [link for link in collisions if link in frame_names]
         self._link_meshes = {link: collisions[link].merged() for link in self.collision_links}
         self._frame_indices = self.chain.get_frame_indices(*self.collision_links)
+        self._palm_frame_index = self.chain.get_frame_indices(self.spec.palm_link)
         areas = np.array([self._link_meshes[link].area for link in self.collision_links])
         # Fingers carry the contacts: the palm group (with ShadowHand's forearm) gets no more points.
         is_palm = np.array([self.spec.finger_label(link) == 0 for link in self.collision_links])
@@ -261,13 +278,17 @@ class HandModel:
         return self._link_sdf_grids
 
     def _pad_points(self) -> torch.Tensor:
-        """Finger points whose normal faces the way the link moves when its joint closes (positive)."""
+        """Finger points whose normal faces the way the link moves when its nearest flexion joint closes.
+
+        Links moved only by a spread joint (finger bases on their knuckles) get no pads: moving sideways
+        is not closing, and its "facing" side is a finger's flank.
+        """
         zero = torch.zeros(1, 6 + self.dof, device=self.device, dtype=self.dtype)
         cloud = self.surface_cloud(zero)
         points, normals = cloud.points[0], cloud.normals[0]
         is_pad = torch.zeros(len(points), dtype=torch.bool, device=self.device)
         for i, link in enumerate(self.collision_links):
-            joint_frame = self._moving_joint_frame(link)
+            joint_frame = self._closing_joint_frame(link)
             if joint_frame is None or self.spec.finger_label(link) == 0:
                 continue
             selected = self.surface_link_index == i
@@ -275,6 +296,7 @@ class HandModel:
                 joint_frame.name))[joint_frame.name].get_matrix()[0]
             axis = joint_transform[:3, :3] @ torch.as_tensor(joint_frame.joint.axis, dtype=self.dtype,
                                                              device=self.device)
+            axis = axis * self.spec.closing_sign(joint_frame.joint.name)      # the closing direction
             lever = points[selected] - joint_transform[:3, 3]
             motion = torch.cross(axis.expand_as(lever), lever, dim=-1)
             speed = motion.norm(dim=-1).clamp(min=1e-9)
@@ -282,8 +304,8 @@ class HandModel:
             is_pad[selected] = facing > _PAD_NORMAL_COS
         return is_pad
 
-    def _moving_joint_frame(self, link: str):
-        """Return the frame of the nearest non-fixed hand joint at or above ``link``."""
+    def _closing_joint_frame(self, link: str):
+        """Return the frame of the nearest flexion joint (non-zero closing sign) at or above ``link``."""
         path = self.chain.find_frame(link)
         frames_by_child = {}
 
@@ -294,7 +316,9 @@ class HandModel:
         collect(self.chain._root)
         frame, parent = frames_by_child[path.name]
         while frame is not None:
-            if frame.joint.joint_type != 'fixed' and frame.joint.name in self.joint_names:
+            name = frame.joint.name
+            is_hand_joint = frame.joint.joint_type != 'fixed' and name in self.joint_names
+            if is_hand_joint and self.spec.closing_sign(name):
                 return frame
             frame, parent = (frames_by_child[parent.name] if parent is not None else (None, None))
         return None

@@ -28,6 +28,8 @@ def _arguments(argv):
     parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES))
     parser.add_argument('--protocol', default='paper')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--substeps', type=int, default=None, help='physics steps per control step '
+                        f'(default {PhysicsParams().solver.substeps})')
     parser.add_argument('--cache-dir', default=None)
     parser.add_argument('--save-grasps', help='folder for the generated GraspSets (for validate_grasps)')
     return parser.parse_args(argv)
@@ -45,6 +47,8 @@ def main(argv=None) -> int:
     """Entry point of ``benchmark_physics``."""
     args = _arguments(argv)
     params = PhysicsParams(protocol=args.protocol)
+    if args.substeps:
+        params = params.with_changes(solver__substeps=args.substeps)
     validator = PhysicsValidator(params, workers=args.workers or None, cache_dir=args.cache_dir)
     try:
         target = validator.prepare_object(mesh=load_object(args.object).mesh)

@@ -72,7 +72,9 @@ class ObjectPhysics:
 class SolverSettings:
     """MuJoCo options used for every grasp."""
 
-    substeps: int = 4                     # physics steps per control step: timestep = 1/60 s / 4 = 4.17 ms
+    # Physics steps per control step: timestep = 1/60 s / 2 = 8.33 ms. A held grasp costs 6 x 60 x substeps
+    # steps, so this is the discriminator's speed; 2 agrees with 8 on 98 % of 300 verdicts (README).
+    substeps: int = 2
     integrator: str = 'implicitfast'      # implicit in the actuator damping: stable with stiff position gains
     cone: str = 'elliptic'                # elliptic friction cones do not let a held object creep sideways
     impratio: float = 10.0                # stiffer friction than normal force: less slip of a held object

@@ -62,6 +62,8 @@ class PhysicsNode(Node):
         self._declare('protocol', 'paper', 'test acceleration: paper (0.5 m/s^2) or strict (9.81 m/s^2)')
         self._declare('threshold_m', 0.02, 'the grasp fails if the object moves more than this (m)')
         self._declare('refinement', True, 'contact-aware refinement before the test (paper Sec. 3.3)')
+        self._declare('substeps', PhysicsParams().solver.substeps,
+                      'physics steps per 1/60 s control step (more: finer timestep, slower)')
         self._declare('workers', 0, 'simulation worker processes; 0 = one per CPU core')
         self._declare('cache_dir', '', 'where convex decompositions are cached; empty = ~/.cache/dexgrasp')
         self._validator = self._make_validator(self._current())
@@ -88,14 +90,15 @@ class PhysicsNode(Node):
 
     def _current(self, overrides=None) -> dict:
         values = {name: self.get_parameter(name).value
-                  for name in ('protocol', 'threshold_m', 'refinement', 'workers', 'cache_dir')}
+                  for name in ('protocol', 'threshold_m', 'refinement', 'substeps', 'workers', 'cache_dir')}
         values.update(overrides or {})
         return values
 
     @staticmethod
     def _params(values: dict) -> PhysicsParams:
         params = PhysicsParams(protocol=values['protocol'], threshold_m=float(values['threshold_m']))
-        return params.with_changes(refinement__enabled=bool(values['refinement']))
+        return params.with_changes(refinement__enabled=bool(values['refinement']),
+                                   solver__substeps=int(values['substeps']))
 
     def _make_validator(self, values: dict) -> PhysicsValidator:
         workers = int(values['workers']) or None

@@ -1,9 +1,10 @@
 """Grasps found by closing a hand around an object: test data for the judge, not a grasp planner.
 
 The generator turns the open hand to a random orientation, centres its grasp region on the object, backs it
-off along its approach axis until the open hand clears the object, and closes each finger (its flexion
-joints together, from open to the joint limit) until it touches. About a third to a half of such grasps
-hold the object, which is what the benchmark and the cross-check of the judge need: grasps of both kinds.
+off along its approach axis until the open hand clears the object, and closes the fingers (their flexion
+joints together, from open to the joint limit, each joint stopping once a link it moves touches). Some of
+such grasps hold the object, which is what the benchmark and the cross-check of the judge need: grasps of
+both kinds.
 """
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -31,41 +32,18 @@ def joint_fingers(hand_model: HandModel) -> np.ndarray:
     return np.array([hand_model.spec.finger_label(child_link[name]) for name in hand_model.joint_names])
 
 
-def _finger_centroids(hand_model, theta, fingers) -> dict:
-    config = torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), theta.unsqueeze(0)], dim=1)
-    points = hand_model.surface_cloud(config).points[0]
-    labels = hand_model.surface_finger_labels
-    return {label: points[labels == label].mean(0) for label in set(fingers[fingers > 0].tolist())}
-
-
-def _closing_signs(hand_model, opened, fingers) -> torch.Tensor:
-    """Return +1 where raising a joint moves its finger toward the other fingers, else -1.
-
-    Measured, not assumed: on the Robotiq-3F a positive ``joint_2`` folds the finger outward.
-    """
-    here = _finger_centroids(hand_model, opened, fingers)
-    signs = torch.ones(hand_model.dof, dtype=hand_model.dtype)
-    for j, label in enumerate(fingers):
-        if label == 0 or len(here) < 2:
-            continue
-        others = torch.stack([c for other, c in here.items() if other != label]).mean(0)
-        nudged = opened.clone()
-        nudged[j] += 0.05
-        moved = _finger_centroids(hand_model, nudged, fingers)[label] - here[label]
-        signs[j] = 1.0 if float((moved * (others - here[label])).sum()) >= 0 else -1.0
-    return signs
-
-
 def _open_and_closed(hand_model: HandModel) -> tuple:
-    """Return the open posture (HandModel's pre-grasp) and the closed one (flexion joints at their limit)."""
+    """Return the open posture (HandModel's pre-grasp) and the closed one (flexion joints at their limit).
+
+    Each joint closes in the direction of its closing sign (HandSpec); spread joints and the wrist (which
+    moves no finger on its own) stay where the open posture has them.
+    """
     zeros = torch.zeros(1, hand_model.dof, dtype=hand_model.dtype)
     opened = hand_model.pregrasp_theta(zeros)[0]
-    fingers = joint_fingers(hand_model)
-    signs = _closing_signs(hand_model, opened, fingers)
-    spreads = torch.tensor([n in hand_model.spec.abduction_joints for n in hand_model.joint_names])
-    spreads |= torch.as_tensor(fingers == 0)
+    signs = hand_model.closing_signs.cpu()
+    keep = (signs == 0) | torch.as_tensor(joint_fingers(hand_model) == 0)
     limit = torch.where(signs > 0, hand_model.upper, hand_model.lower)
-    return opened, torch.where(spreads, opened, limit)
+    return opened, torch.where(keep, opened, limit)
 
 
 def _config(hand_model, rotation, translation, theta) -> torch.Tensor:
@@ -75,24 +53,19 @@ def _config(hand_model, rotation, translation, theta) -> torch.Tensor:
 
 
 def _grasp_frame(hand_model, opened, closed) -> tuple:
-    """Grasp centre and unit approach axis (centre -> nearest palm surface) in the base frame."""
+    """Grasp centre (the pads of the half-closed hand) and unit back-off axis (against the palm's facing)."""
     half = (opened + 0.5 * (closed - opened)).unsqueeze(0)
     config = torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), half], dim=1)
     centre = hand_model.contact_candidates(config)[0].mean(0)
-    cloud = hand_model.surface_cloud(config)
-    palm = cloud.points[0][cloud.finger_labels == 0]
-    nearest = palm[(palm - centre).norm(dim=1).argsort()[:max(8, len(palm) // 10)]].mean(0)
-    axis = (nearest - centre) / (nearest - centre).norm().clamp(min=1e-9)
+    # HandSpec's approach axis, not "towards the nearest palm-group point": ShadowHand's palm group holds
+    # the forearm, which pointed that axis at the wrist and brought the hand in fingertips first.
+    axis = -hand_model.approach_axis(config)[0]
     return centre.numpy().astype(np.float64), axis.numpy().astype(np.float64)
 
 
-def _min_distance(hand_model, geometry, config, labels=None) -> np.ndarray:
+def _min_distance(hand_model, geometry, config) -> np.ndarray:
     points = hand_model.surface_cloud(config).points.detach().numpy()
-    distance = geometry.approximate_signed_distance(points)                       # (B, N)
-    if labels is None:
-        return distance.min(axis=1)
-    finger = hand_model.surface_finger_labels.numpy()
-    return np.stack([np.where(finger == label, distance, np.inf).min(axis=1) for label in labels], axis=1)
+    return geometry.approximate_signed_distance(points).min(axis=1)
 
 
 def _back_off(hand_model, geometry, rotations, centre, axis, opened) -> np.ndarray:
@@ -113,27 +86,50 @@ def _back_off(hand_model, geometry, rotations, centre, axis, opened) -> np.ndarr
     return chosen
 
 
+def _joint_moves_link(hand_model: HandModel) -> np.ndarray:
+    """(dof, L) bool: whether each of the hand's joints moves each of its collision links."""
+    joints_above = {}
+
+    def walk(frame, joints):
+        joints = joints | {frame.joint.name}
+        joints_above[frame.link.name] = joints
+        for child in frame.children:
+            walk(child, joints)
+    walk(hand_model.chain._root, frozenset())
+    return np.array([[name in joints_above[link] for link in hand_model.collision_links]
+                     for name in hand_model.joint_names])
+
+
+def _link_distance(hand_model, geometry, rotations, translations, theta) -> np.ndarray:
+    """Signed distance (B, L) of each collision link to the object: the minimum over its surface points."""
+    config = _config(hand_model, rotations, translations, theta)
+    distance = geometry.approximate_signed_distance(hand_model.surface_cloud(config).points.numpy())
+    link = hand_model.surface_link_index.numpy()
+    return np.stack([distance[:, link == i].min(axis=1) for i in range(len(hand_model.collision_links))], 1)
+
+
 def _close_fingers(hand_model, geometry, rotations, translations, opened, closed) -> np.ndarray:
-    """Close every finger to the last fraction before it touches the object (or fully)."""
-    n = len(rotations)
-    fingers = joint_fingers(hand_model)
-    labels = sorted(set(fingers[fingers > 0]))
-    fraction = np.full((n, len(labels)), CLOSING_FRACTIONS[-1])
-    touched = np.zeros((n, len(labels)), dtype=bool)
-    previous = np.zeros(len(labels))
-    for alpha in CLOSING_FRACTIONS:
-        theta = (opened + alpha * (closed - opened)).expand(n, -1)
-        config = _config(hand_model, rotations, translations, theta)
-        distance = _min_distance(hand_model, geometry, config, labels)
-        newly = (distance <= 0.0) & ~touched
-        fraction[newly] = np.broadcast_to(previous, fraction.shape)[newly]
-        touched |= newly
-        previous = np.full(len(labels), alpha)
-    per_joint = np.zeros((n, hand_model.dof))
-    for column, label in enumerate(labels):
-        per_joint[:, fingers == label] = fraction[:, column:column + 1]
+    """Close the fingers in steps; a joint stops for good once a link it moves would touch the object.
+
+    Fingers wrap like the underactuated EZGripper's: when a proximal link meets the object the joints
+    beyond it go on closing. (Stopping a whole finger at its first touch only worked while a mis-measured
+    closing sign kept the EZGripper's distal joints straight.)
+    """
+    moves = _joint_moves_link(hand_model)
     opened_np, closed_np = opened.numpy(), closed.numpy()
-    return opened_np + per_joint * (closed_np - opened_np)
+    theta = np.repeat(opened_np[None], len(rotations), axis=0)
+    stopped = np.zeros(theta.shape, dtype=bool)
+    for alpha in CLOSING_FRACTIONS[1:]:
+        step = np.where(stopped, theta, opened_np + alpha * (closed_np - opened_np))
+        for _ in range(hand_model.dof):   # each pass stops at least one more joint, or ends the step
+            touching = _link_distance(hand_model, geometry, rotations, translations, step) <= 0.0
+            blocked = (touching[:, None, :] & moves[None]).any(axis=-1) & ~stopped
+            if not blocked.any():
+                break
+            stopped |= blocked
+            step = np.where(stopped, theta, step)   # a touching link's joints all go back: it is clear
+        theta = step
+    return theta
 
 
 def closing_grasps(hand_model: HandModel, geometry: ObjectGeometry, n_grasps: int, seed: int = 0,
