@@ -30,3 +30,28 @@ def test_rows_with_different_protocols_are_refused(tmp_path, capsys):
     assert "differ in 'n_per_object'" in capsys.readouterr().err
     with pytest.raises(ValueError):
         tables.check_comparable(tables.load_rows([str(first), str(second)]))
+
+
+def _baseline_checkpoint(hand, out):
+    from dataclasses import replace
+
+    from conftest import synthetic_grasp_sets, tiny_config
+    from dexgrasp_sampler.config import ablation_config
+    from dexgrasp_sampler.dataset import build_training_data
+    from dexgrasp_sampler.workspace import train
+    sets = [s for s in synthetic_grasp_sets() if s.hand == hand]
+    data = build_training_data(sets, 256, 0, {'source': 'synthetic test grasps'})
+    fullset = tiny_config(n_iterations=3, hands=(hand,))
+    config = ablation_config('baseline', fullset.model, fullset.diffusion, replace(fullset.train))
+    return train(config, out, data=data, progress=False)['final']
+
+
+def test_baseline_is_one_checkpoint_per_hand(tmp_path):
+    from dexgrasp_sampler.evaluation import _samplers_by_hand
+    ezgripper = _baseline_checkpoint('ezgripper', tmp_path / 'ezgripper')
+    barrett = _baseline_checkpoint('barrett', tmp_path / 'barrett')
+    by_hand = _samplers_by_hand([ezgripper, barrett])
+    assert sorted(by_hand) == ['barrett', 'ezgripper']
+    assert by_hand['ezgripper'].checkpoint.parent.name == 'ezgripper'
+    with pytest.raises(ValueError, match='ezgripper is served by'):
+        _samplers_by_hand([ezgripper, ezgripper])

@@ -193,18 +193,29 @@ def save(reports: list, out_dir: Path) -> None:
     bar_plot(reports, out_dir / 'metrics.png')
 
 
-def _sampler_from_checkpoint(checkpoint, kind: str, steps: int, points_per_object: int):
-    from dexgrasp_hands.objects import load_object, sample_object_cloud
+def _samplers_by_hand(checkpoints: list) -> dict:
+    """Map every hand to the sampler that serves it: one checkpoint for all, or one per hand (baseline)."""
     from .sampler import GraspSampler
-    sampler = GraspSampler(checkpoint)
+    by_hand = {}
+    for checkpoint in checkpoints or [None]:
+        sampler = GraspSampler(checkpoint)
+        for hand in sampler.hands or HAND_NAMES:
+            if hand in by_hand:
+                raise ValueError(f'{hand} is served by {by_hand[hand].checkpoint} and {sampler.checkpoint}')
+            by_hand[hand] = sampler
+    return by_hand
+
+
+def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: int):
+    from dexgrasp_hands.objects import load_object, sample_object_cloud
     clouds = {}
 
     def sample(hand, object_name, n, seed):
         if object_name not in clouds:
             mesh = load_object(object_name).mesh
             clouds[object_name] = sample_object_cloud(mesh, points_per_object, 0).points
-        return sampler.sample(clouds[object_name], hand, n, kind, steps, seed, object_name).grasps
-    return sampler, sample
+        return by_hand[hand].sample(clouds[object_name], hand, n, kind, steps, seed, object_name).grasps
+    return sample
 
 
 def main(argv=None) -> int:
@@ -214,7 +225,8 @@ def main(argv=None) -> int:
     from tqdm import tqdm
     from dexgrasp_physics import validate_grasp_set
     parser = argparse.ArgumentParser(prog='evaluate_sampler', description=__doc__.split('\n')[0])
-    parser.add_argument('--checkpoint', default=None, help='default: the shipped checkpoint')
+    parser.add_argument('--checkpoint', nargs='+', default=None,
+                        help='default: the shipped checkpoint; several: one per hand (the baseline)')
     parser.add_argument('--name', default=None, help='row name in the table (default: checkpoint file)')
     parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES))
     parser.add_argument('--objects', nargs='+', default=None, help='default: the 10 MultiDex test objects')
@@ -225,8 +237,9 @@ def main(argv=None) -> int:
     parser.add_argument('--bootstrap', type=int, default=1000)
     parser.add_argument('--out', type=Path, default=Path('out/evaluation'))
     args = parser.parse_args(argv)
-    sampler, sample = _sampler_from_checkpoint(args.checkpoint, args.sampler, args.steps, 2048)
-    hands = [h for h in args.hands if not sampler.hands or hand_spec(h).name in sampler.hands]
+    by_hand = _samplers_by_hand(args.checkpoint)
+    sample = _sample_function(by_hand, args.sampler, args.steps, 2048)
+    hands = [hand_spec(h).name for h in args.hands if hand_spec(h).name in by_hand]
     objects = args.objects or multidex_split()['test']
     bar = tqdm(total=len(hands) * len(objects), unit='pair')
 
@@ -236,11 +249,15 @@ def main(argv=None) -> int:
     started = time.perf_counter()
     results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
     bar.close()
-    settings = {'checkpoint': str(sampler.checkpoint), 'sampler': args.sampler, 'steps': args.steps,
+    used = {hand: by_hand[hand] for hand in hands}
+    settings = {'checkpoint': sorted({str(s.checkpoint) for s in used.values()}),
+                'sampler': args.sampler, 'steps': args.steps,
                 'n_per_object': args.n, 'objects': objects, 'seed': args.seed,
                 'protocol': 'paper (0.5 m/s^2, 2 cm, refinement on), MuJoCo',
-                'wall_s': round(time.perf_counter() - started, 1), 'data': sampler.data_info}
-    evaluation = report(args.name or sampler.checkpoint.stem, results, settings, args.bootstrap)
+                'wall_s': round(time.perf_counter() - started, 1),
+                'data': {hand: s.data_info for hand, s in used.items()}}
+    name = args.name or '+'.join(sorted({s.checkpoint.stem for s in used.values()}))
+    evaluation = report(name, results, settings, args.bootstrap)
     save([evaluation], args.out)
     print(markdown_table([evaluation]))
     print(f'wrote {args.out}/results.json, table.md, metrics.png')
