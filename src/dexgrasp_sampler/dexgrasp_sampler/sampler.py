@@ -29,7 +29,7 @@ class SampleRequestError(ValueError):
 
 def default_checkpoint() -> Path:
     """Return the shipped checkpoint: share/dexgrasp_sampler/checkpoints/ when installed, else the source."""
-    return package_file('dexgrasp_sampler', 'checkpoints/fullset_dev.pt',
+    return package_file('dexgrasp_sampler', 'checkpoints/fullset.pt',
                         Path(__file__).resolve().parents[1])
 
 
