@@ -130,3 +130,10 @@ def test_resume_continues_where_it_stopped(tiny_data, tmp_path):
     rows = (tmp_path / 'train_log.csv').read_text().strip().splitlines()
     assert [r.split(',')[0] for r in rows[1:]] == ['3', '6', '9']
     assert (tmp_path / 'loss_curve.png').stat().st_size > 1000
+
+
+def test_weight_average_forgets_the_first_weights():
+    from dexgrasp_sampler.workspace import ema_decay
+    assert ema_decay(1, 0.999) < 0.2 and ema_decay(10 ** 6, 0.999) == 0.999
+    kept = np.prod([ema_decay(i, 0.999) for i in range(1, 1001)])   # share of the first weights at 1000
+    assert kept < 0.01

@@ -71,6 +71,16 @@ def load_policy(path, device='cpu', use_ema: bool = True):
     return policy.eval(), state
 
 
+def ema_decay(iteration: int, max_decay: float) -> float:
+    """Decay of the weight average after ``iteration`` steps: (1 + i) / (10 + i), capped at ``max_decay``.
+
+    A fixed 0.999 from the start leaves 39 % of the early weights in the average after 1000 iterations (the
+    Table 1 runs at that budget sampled off the object); with this warm-up (TensorFlow's ``num_updates``
+    rule) the average always spans roughly the last tenth of training.
+    """
+    return min(max_decay, (1.0 + iteration) / (10.0 + iteration))
+
+
 def _ema_update(ema, model, decay: float) -> None:
     with torch.no_grad():
         for ema_p, p in zip(ema.parameters(), model.parameters()):
@@ -146,7 +156,7 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
-        _ema_update(ema.network, policy.network, tc.ema_decay if iteration > 50 else 0.0)
+        _ema_update(ema.network, policy.network, ema_decay(iteration, tc.ema_decay))
         value = float(loss.detach())
         losses.append(value)
         window.append(value)
