@@ -1,41 +1,24 @@
 """physics_node over real DDS: good and bad ValidateGrasps requests, and it keeps serving."""
-import os
-from pathlib import Path
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
+from node_process import physics_node_process
+
 DOMAIN_ID = '53'
-ROOT = Path(__file__).resolve().parents[2]
-INSTALLED = ROOT / 'install' / 'dexgrasp_physics' / 'lib' / 'dexgrasp_physics' / 'physics_node'
 
 
 @pytest.fixture(scope='module')
 def node_client(cache_dir):
-    os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
-    import rclpy
-    from dexgrasp_msgs.srv import ValidateGrasps
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
-               PYTHONPATH=f'{ROOT / "src" / "dexgrasp_physics"}:{os.environ.get("PYTHONPATH", "")}')
-    # Where `ros2 run` looks; the source module when the package has not been built yet.
-    command = [str(INSTALLED)] if INSTALLED.exists() else [sys.executable, '-m',
-                                                           'dexgrasp_physics.physics_node']
-    command += ['--ros-args', '-p', 'workers:=1', '-p', f'cache_dir:={cache_dir}']
-    server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    rclpy.init()
-    node = rclpy.create_node('physics_test_client')
-    client = node.create_client(ValidateGrasps, '/dexgrasp/validate_grasps')
-    assert client.wait_for_service(timeout_sec=60.0), 'physics_node did not come up'
-    yield node, client
-    node.destroy_node()
-    rclpy.shutdown()
-    server.terminate()
-    try:
-        server.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        server.kill()
+    with physics_node_process(DOMAIN_ID, cache_dir):
+        import rclpy
+        from dexgrasp_msgs.srv import ValidateGrasps
+        rclpy.init()
+        node = rclpy.create_node('physics_test_client')
+        client = node.create_client(ValidateGrasps, '/dexgrasp/validate_grasps')
+        assert client.wait_for_service(timeout_sec=60.0), 'physics_node did not come up'
+        yield node, client
+        node.destroy_node()
+        rclpy.shutdown()
 
 
 def _call(node_client, request, timeout_s=60.0):

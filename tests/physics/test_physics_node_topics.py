@@ -2,18 +2,14 @@
 
 Bad batches are refused with a warning on /rosout that names the request; the node keeps serving.
 """
-import os
-from pathlib import Path
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
+from node_process import physics_node_process
+
 DOMAIN_ID = '54'
-ROOT = Path(__file__).resolve().parents[2]
-INSTALLED = ROOT / 'install' / 'dexgrasp_physics' / 'lib' / 'dexgrasp_physics' / 'physics_node'
 WAIT_S = 90.0
 
 
@@ -62,24 +58,13 @@ class TopicClient:
 
 @pytest.fixture(scope='module')
 def topic_client(cache_dir):
-    os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
-    import rclpy
-    env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID,
-               PYTHONPATH=f'{ROOT / "src" / "dexgrasp_physics"}:{os.environ.get("PYTHONPATH", "")}')
-    command = [str(INSTALLED)] if INSTALLED.exists() else [sys.executable, '-m',
-                                                           'dexgrasp_physics.physics_node']
-    command += ['--ros-args', '-p', 'workers:=1', '-p', f'cache_dir:={cache_dir}']
-    server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    rclpy.init()
-    client = TopicClient()
-    yield client
-    client.node.destroy_node()
-    rclpy.shutdown()
-    server.terminate()
-    try:
-        server.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        server.kill()
+    with physics_node_process(DOMAIN_ID, cache_dir):
+        import rclpy
+        rclpy.init()
+        client = TopicClient()
+        yield client
+        client.node.destroy_node()
+        rclpy.shutdown()
 
 
 def _messages(cylinder, request_id, hand='ezgripper', points=None):
