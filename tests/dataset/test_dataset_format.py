@@ -8,8 +8,8 @@ import torch
 from dexgrasp_hands.grasp_set import GraspSet
 
 from dexgrasp_dataset import cli
-from dexgrasp_dataset.dataset import load_dataset, load_grasp_sets, read_index, rebuild_index, shard_done, \
-    write_shard
+from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
+    read_index, rebuild_index, shard_done, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
 from dexgrasp_dataset.validation import validate
 
@@ -80,6 +80,36 @@ def test_shards_round_trip_through_the_loader(tmp_path):
     (tmp_path / 'index.json').write_text(json.dumps(bad))
     with pytest.raises(ValueError, match='version 99'):
         read_index(tmp_path)
+
+
+def _all_valid(grasps):
+    return validate(grasps, grasps.object_name, validator=lambda g, o: GraspSet(
+        g.hand, g.rotation, g.translation, g.theta, o, '', {'valid': np.ones(len(g), bool),
+                                                            'displacement_m': np.zeros((len(g), 6))}))
+
+
+def _perturbed(grasps, index, translation_m=0.0, joint_rad=0.0):
+    moved = grasps.subset([index])
+    moved.translation[:] += translation_m
+    moved.theta[:] += joint_rad
+    return moved
+
+
+def test_repeated_grasps_count_once_within_and_across_shards(tmp_path):
+    grasps = _random_grasps(n=4)
+    slack = 0.5                      # half a tolerance: the same grasp; one and a half: another grasp
+    near = _perturbed(grasps, 1, slack * DISTINCT_TOLERANCE.translation_m / np.sqrt(3),
+                      slack * DISTINCT_TOLERANCE.joint_rad)
+    far = _perturbed(grasps, 2, joint_rad=(1 + slack) * DISTINCT_TOLERANCE.joint_rad)
+    first = GraspSet.concatenate([grasps, near, far])
+    assert distinct_mask(first).tolist() == [True] * 4 + [False, True]
+    write_shard(tmp_path, _all_valid(first), _metadata(first, True))
+    second = GraspSet.concatenate([_perturbed(grasps, 3, translation_m=0.002), _random_grasps(n=2, seed=9)])
+    write_shard(tmp_path, _all_valid(second), dict(_metadata(second, True), seed=1))
+    rebuild_index(tmp_path)
+    assert [len(s) for s in load_grasp_sets(tmp_path)] == [5, 2]       # seed 1 repeats grasp 3 of seed 0
+    assert [len(s) for s in load_grasp_sets(tmp_path, distinct=False)] == [6, 3]
+    assert len(load_dataset(tmp_path)) == 7
 
 
 def test_command_makes_a_shard_and_resumes(tmp_path, capsys):

@@ -19,6 +19,7 @@ shard and the index loses nothing. Files are written to a temporary name and ren
 from dataclasses import dataclass
 from functools import lru_cache
 import json
+import math
 import os
 from pathlib import Path
 import tempfile
@@ -37,6 +38,19 @@ DEFAULT_ROOT = Path('src/dexgrasp_dataset/data')   # the committed dataset, rela
 # grasps sunk 2 cm into an object (Barrett's thick links), and a model trained on them learns to penetrate.
 # 1 cm keeps every valid grasp of the slim hands and is below the paper's 15.4 mm collision depth.
 MAX_TRAINING_PENETRATION_M = 0.01
+
+
+@dataclass(frozen=True)
+class PoseTolerance:
+    """Two grasps of one hand on one object are the same grasp when they differ by less than all of these."""
+
+    translation_m: float = 0.01
+    rotation_rad: float = math.radians(10.0)
+    joint_rad: float = 0.1           # largest difference over the joints
+
+
+# The loader keeps one grasp of each such group, so "N grasps" of a pair means N distinct grasps.
+DISTINCT_TOLERANCE = PoseTolerance()
 
 
 def shard_stem(hand: str, object_name: str, seed: int) -> str:
@@ -126,17 +140,45 @@ class GraspDataset:
         return len(self.h)
 
 
+def same_grasp(grasps: GraspSet, others: GraspSet,
+               tolerance: PoseTolerance = DISTINCT_TOLERANCE) -> np.ndarray:
+    """Return (N, M) True where grasp i of ``grasps`` and grasp j of ``others`` are the same grasp."""
+    near = np.linalg.norm(grasps.translation[:, None] - others.translation[None], axis=-1)
+    near = near < tolerance.translation_m
+    cosine = (np.einsum('aij,bij->ab', grasps.rotation, others.rotation) - 1.0) / 2.0
+    near &= np.arccos(np.clip(cosine, -1.0, 1.0)) < tolerance.rotation_rad
+    near &= np.abs(grasps.theta[:, None] - others.theta[None]).max(axis=-1, initial=0.0) < tolerance.joint_rad
+    return near
+
+
+def distinct_mask(grasps: GraspSet, earlier: list = (),
+                  tolerance: PoseTolerance = DISTINCT_TOLERANCE) -> np.ndarray:
+    """Return (N,) True for each grasp unlike all of ``earlier`` (sets) and all grasps before it."""
+    keep = np.ones(len(grasps), dtype=bool)
+    for other in earlier:
+        if len(other) and len(grasps):
+            keep &= ~same_grasp(grasps, other, tolerance).any(axis=1)
+    duplicates = same_grasp(grasps, grasps, tolerance)
+    for i in range(len(grasps)):
+        if keep[i]:
+            keep[i + 1:] &= ~duplicates[i, i + 1:]
+    return keep
+
+
 def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
-                    max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M) -> list:
+                    max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M,
+                    distinct: bool = True) -> list:
     """Return the GraspSets of the matching shards, each cut to its valid grasps.
 
     Validated shards keep only ``valid`` grasps no deeper than ``max_penetration_m`` (physics
     penetration; None: no cap). Unvalidated shards are left out unless ``include_unvalidated``, then they
-    keep their ``candidate_ok`` grasps (for development only).
+    keep their ``candidate_ok`` grasps (for development only). With ``distinct`` a grasp that repeats an
+    earlier one of the same hand and object (``DISTINCT_TOLERANCE``, shards in index order) is left out.
     """
     index = read_index(root)
     hands = None if hands is None else {hand_spec(hand).name for hand in hands}
     sets = []
+    kept_of_pair = {}
     for shard in index['shards']:
         if hands is not None and shard['hand'] not in hands:
             continue
@@ -147,7 +189,12 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
         if not shard['validated'] and not include_unvalidated:
             continue
         grasps = GraspSet.load(Path(root) / shard['file'])
-        sets.append(grasps.subset(_kept(grasps, shard['validated'], max_penetration_m)))
+        grasps = grasps.subset(_kept(grasps, shard['validated'], max_penetration_m))
+        earlier = kept_of_pair.setdefault((shard['hand'], shard['object']), [])
+        if distinct:
+            grasps = grasps.subset(distinct_mask(grasps, earlier))
+        earlier.append(grasps)
+        sets.append(grasps)
     return sets
 
 
@@ -161,11 +208,13 @@ def _kept(grasps: GraspSet, validated: bool, max_penetration_m: float | None) ->
 
 
 def load_dataset(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
-                 max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M) -> GraspDataset:
+                 max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M,
+                 distinct: bool = True) -> GraspDataset:
     """Load the matching grasps with their canonical pose vectors h (see ``GraspDataset``)."""
     parts = {key: [] for key in ('hand_class', 'object_names', 'rotation', 'translation', 'h', 'mask')}
     extras = {}
-    for grasps in load_grasp_sets(root, hands, objects, split, include_unvalidated, max_penetration_m):
+    for grasps in load_grasp_sets(root, hands, objects, split, include_unvalidated, max_penetration_m,
+                                  distinct):
         if len(grasps) == 0:
             continue
         model = _hand_model(grasps.hand)

@@ -3,12 +3,14 @@
 For each hand: valid grasps per object, optimizer yield (valid / tried), valid grasps per CPU-hour, the
 paper's diversity (standard deviation of the joint angles over the valid grasps, mean over joints, rad) and
 the distribution of penetration depth of the valid grasps (physics measure, mm), how many of them training
-keeps (no deeper than ``MAX_TRAINING_PENETRATION_M``) and, per training object, how many are missing to the
-target of 100. Test objects are listed apart (reference only, never trained on). Reads ``index.json`` and
-the shards; writes ``<out>/report.md`` and ``<out>/<hand>_penetration.png`` plus ``<out>/yield.png``.
+keeps (no deeper than ``MAX_TRAINING_PENETRATION_M``, distinct) and, per training object, how many are
+missing to the target of 100. Test objects are listed apart (reference only, never trained on). Reads
+``index.json`` and the shards; writes ``<out>/report.md``, ``<out>/<hand>_penetration.png`` and
+``<out>/yield.png``.
 """
 import argparse
 from collections import defaultdict
+import math
 from pathlib import Path
 import sys
 
@@ -16,7 +18,8 @@ import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from .dataset import DEFAULT_ROOT, MAX_TRAINING_PENETRATION_M, read_index
+from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, load_grasp_sets, MAX_TRAINING_PENETRATION_M, \
+    read_index
 
 TARGET_PER_PAIR = 100
 
@@ -24,7 +27,8 @@ TARGET_PER_PAIR = 100
 def hand_summaries(root: Path) -> dict:
     """Return {hand: {'objects': {name: [valid, tried, kept]}, 'split': {name: split}, 'seconds', ...}}.
 
-    ``kept`` counts the valid grasps training uses (penetration cap). Only validated shards count.
+    ``kept`` counts the grasps training uses: valid, under the penetration cap, distinct
+    (``load_grasp_sets``). Only validated shards count.
     """
     summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0, 0]), 'split': {}, 'seconds': 0.0,
                                      'theta': [], 'penetration_m': []})
@@ -42,7 +46,8 @@ def hand_summaries(root: Path) -> dict:
         summary['theta'].append(grasps.theta[valid])
         depth = np.asarray(grasps.extras.get('physics_penetration_m', grasps.extras.get('penetration_m')))
         summary['penetration_m'].append(depth[valid])
-        counts[2] += int((valid & (depth <= MAX_TRAINING_PENETRATION_M)).sum())
+    for grasps in load_grasp_sets(root):
+        summaries[grasps.hand]['objects'][grasps.object_name][2] += len(grasps)
     return summaries
 
 
@@ -79,7 +84,12 @@ def markdown(summaries: dict, root: Path) -> str:
     """Return the report's Markdown: one summary table, then per-hand object tables."""
     lines = [f'# Grasp dataset report ({root})', '',
              f'Training keeps the valid grasps no deeper than {MAX_TRAINING_PENETRATION_M * 1000:g} mm '
-             '(`MAX_TRAINING_PENETRATION_M`). Yield and diversity count every valid grasp.', '',
+             '(`MAX_TRAINING_PENETRATION_M`) and distinct: a grasp within '
+             f'{DISTINCT_TOLERANCE.translation_m * 1000:g} mm, '
+             f'{math.degrees(DISTINCT_TOLERANCE.rotation_rad):g} deg and '
+             f'{DISTINCT_TOLERANCE.joint_rad:g} rad (every joint) of an earlier one of its pair counts once '
+             '(`DISTINCT_TOLERANCE`). '
+             'Yield and diversity count every valid grasp.', '',
              '| hand | objects (train + test) | valid | kept | tried | yield % | valid / CPU-h | '
              'diversity (rad) | penetration median / p90 (mm) | train pairs with >= 100 kept |',
              '|---|---|---|---|---|---|---|---|---|---|']

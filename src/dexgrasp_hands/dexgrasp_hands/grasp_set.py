@@ -55,6 +55,19 @@ class GraspSet:
         return GraspSet(self.hand, self.rotation[index], self.translation[index], self.theta[index],
                         self.object_name, self.frame_id, extras)
 
+    @classmethod
+    def concatenate(cls, sets: list) -> 'GraspSet':
+        """Join sets of one hand and object (the first set's frame; extras every set has)."""
+        first = sets[0]
+        if any(s.hand != first.hand or s.object_name != first.object_name for s in sets):
+            raise ValueError('can only join grasp sets of one hand and object, got '
+                             f'{sorted({(s.hand, s.object_name) for s in sets})}')
+        shared = set(first.extras).intersection(*(s.extras for s in sets))
+        extras = {key: np.concatenate([np.asarray(s.extras[key]) for s in sets]) for key in sorted(shared)}
+        return cls(first.hand, np.concatenate([s.rotation for s in sets]),
+                   np.concatenate([s.translation for s in sets]), np.concatenate([s.theta for s in sets]),
+                   first.object_name, first.frame_id, extras)
+
     def save(self, path) -> Path:
         """Write the set as ``.npz`` (format above)."""
         path = Path(path)
