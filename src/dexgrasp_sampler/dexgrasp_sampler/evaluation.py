@@ -250,8 +250,13 @@ def main(argv=None) -> int:
     results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
     bar.close()
     used = {hand: by_hand[hand] for hand in hands}
+    # ancestral DDPM runs every one of the checkpoint's T steps; --steps only sets DDIM's
+    steps = args.steps
+    if args.sampler == 'ddpm':
+        lengths = sorted({s.config.diffusion.n_steps for s in used.values()})
+        steps = lengths[0] if len(lengths) == 1 else lengths
     settings = {'checkpoint': sorted({str(s.checkpoint) for s in used.values()}),
-                'sampler': args.sampler, 'steps': args.steps,
+                'sampler': args.sampler, 'steps': steps,
                 'n_per_object': args.n, 'objects': objects, 'seed': args.seed,
                 'protocol': 'paper (0.5 m/s^2, 2 cm, refinement on), MuJoCo',
                 'wall_s': round(time.perf_counter() - started, 1),
