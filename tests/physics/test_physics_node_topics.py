@@ -1,6 +1,7 @@
 """physics_node's topic mode over real DDS: cloud + candidates in, validated grasps out.
 
-Bad batches are refused with a warning on /rosout that names the request; the node keeps serving.
+Every batch's outcome goes to ~/status naming its request; bad batches are refused there and with a warning
+on /rosout; the node keeps serving.
 """
 import time
 
@@ -22,14 +23,17 @@ class TopicClient:
         from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
         from rcl_interfaces.msg import Log
         from sensor_msgs.msg import PointCloud2
+        from std_msgs.msg import String
         from dexgrasp_msgs.msg import GraspArray
         from dexgrasp_physics.physics_node import CANDIDATES_TOPIC, CLOUD_TOPIC, VALIDATED_TOPIC
         self.node = rclpy.create_node('physics_topic_test_client')
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.cloud = self.node.create_publisher(PointCloud2, CLOUD_TOPIC, qos_profile_sensor_data)
         self.candidates = self.node.create_publisher(GraspArray, CANDIDATES_TOPIC, reliable)
-        self.validated, self.logs = [], []
+        self.validated, self.logs, self.status = [], [], []
         self.node.create_subscription(GraspArray, VALIDATED_TOPIC, self.validated.append, reliable)
+        self.node.create_subscription(String, '/physics_node/status', lambda m: self.status.append(m.data),
+                                      reliable)
         self.node.create_subscription(Log, '/rosout', self._on_log, QoSProfile(depth=100))
 
     def _on_log(self, msg) -> None:
@@ -86,6 +90,8 @@ def _messages(cylinder, request_id, hand='ezgripper', points=None):
 def _validated(client, cylinder, request_id):
     client.send(*_messages(cylinder, request_id))
     assert client.spin_until(lambda: any(m.request_id == request_id for m in client.validated)), client.logs
+    outcome = f'request {request_id!r}: 0 of 1 grasps valid (paper'
+    assert client.spin_until(lambda: any(line.startswith(outcome) for line in client.status)), client.status
     return next(m for m in client.validated if m.request_id == request_id)
 
 
@@ -93,6 +99,9 @@ def _refused(client, messages, request_id, expected):
     client.send(*messages)
     assert client.spin_until(lambda: any(request_id in line and expected in line for line in client.logs)), \
         client.logs
+    refusal = f'request {request_id!r} refused'
+    assert client.spin_until(lambda: any(line.startswith(refusal) and expected in line
+                                         for line in client.status)), client.status
     assert not any(m.request_id == request_id for m in client.validated)
 
 
@@ -106,7 +115,7 @@ def test_good_candidates_come_back_validated(topic_client, cylinder):
     assert quality.physics_protocol == 'paper' and 'limit 2 cm' in quality.failure_reason
 
 
-def test_bad_candidates_are_refused_on_rosout_and_the_node_keeps_serving(topic_client, cylinder):
+def test_bad_candidates_are_refused_on_status_and_rosout_and_the_node_keeps_serving(topic_client, cylinder):
     _refused(topic_client, _messages(cylinder, 'unknown-hand', hand='pr2_gripper'), 'unknown-hand',
              'unknown hand')
     _refused(topic_client, _messages(cylinder, 'nan-cloud', points=np.full((200, 3), np.nan)), 'nan-cloud',

@@ -3,8 +3,9 @@
 Service ``/dexgrasp/validate_grasps`` (dexgrasp_msgs/ValidateGrasps), and a topic mode: the latest object
 cloud from ``/dexgrasp/object_cloud`` (PointCloud2) is used to validate every GraspArray arriving on
 ``/dexgrasp/grasp_candidates``; the result goes to ``/dexgrasp/validated_grasps`` (valid ones flagged,
-quality filled). Bad input is answered with success=false and a message (topic mode: a warning on /rosout
-naming the request id, and no output); the node keeps serving.
+quality filled). Bad input is answered with success=false and a message; in topic mode the outcome of every
+batch, refusals included, goes to ``~/status`` (String, naming the request id) and a refusal also to /rosout.
+The node keeps serving.
 """
 import time
 
@@ -16,6 +17,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
 import torch
 import trimesh
 
@@ -34,6 +36,7 @@ SERVICE = '/dexgrasp/validate_grasps'
 CLOUD_TOPIC = '/dexgrasp/object_cloud'
 CANDIDATES_TOPIC = '/dexgrasp/grasp_candidates'
 VALIDATED_TOPIC = '/dexgrasp/validated_grasps'
+STATUS_TOPIC = '~/status'
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
 
@@ -77,8 +80,10 @@ class PhysicsNode(Node):
         self.create_subscription(GraspArray, CANDIDATES_TOPIC, self._on_candidates, reliable,
                                  callback_group=work)
         self._publisher = self.create_publisher(GraspArray, VALIDATED_TOPIC, reliable)
+        self._status = self.create_publisher(String, STATUS_TOPIC, reliable)
         self.get_logger().info(f'serving {SERVICE}; topics {CLOUD_TOPIC} + {CANDIDATES_TOPIC} -> '
-                               f'{VALIDATED_TOPIC}; {self._validator.params.protocol_tag}, '
+                               f'{VALIDATED_TOPIC} (outcomes on {self._status.topic_name}); '
+                               f'{self._validator.params.protocol_tag}, '
                                f'{self._validator.pool.workers} workers')
 
     # ------------------------------------------------------------------ parameters
@@ -169,14 +174,18 @@ class PhysicsNode(Node):
         self._latest_cloud = msg
 
     def _on_candidates(self, msg: GraspArray) -> None:
+        # A topic has no caller to answer: every batch's outcome goes to ~/status, named by its request id.
         try:
             validated, result = self._validate(msg, self._latest_cloud, None)
-        except Exception as error:  # a topic has no one to answer: log (to /rosout) and drop the batch
-            # The request id lets a sender find the reason of its own batch among the node's log lines.
-            self.get_logger().warn(f'dropped {len(msg.grasps)} candidates of request {msg.request_id!r}: '
-                                   f'{error}')
+        except Exception as error:  # the batch is dropped; the node keeps serving
+            text = f'request {msg.request_id!r} refused: {len(msg.grasps)} candidates dropped: {error}'
+            self.get_logger().warn(text)
+            self._status.publish(String(data=text))
             return
         self._publisher.publish(validated)
+        n_valid, tag = int(result.extras['valid'].sum()), self._validator.params.protocol_tag
+        text = f'request {msg.request_id!r}: {n_valid} of {len(result)} grasps valid ({tag})'
+        self._status.publish(String(data=text))
 
 
 def main(args=None):
