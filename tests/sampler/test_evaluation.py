@@ -1,7 +1,8 @@
 """The paper's metrics as the evaluation harness computes them, on results with known answers."""
 import numpy as np
 
-from dexgrasp_sampler.evaluation import hand_metrics, markdown_table, mean_metrics, ObjectResult, report, save
+from dexgrasp_sampler.evaluation import hand_metrics, markdown_table, mean_metrics, ObjectResult, \
+    paper_hands_mean, report, save
 
 
 def _result(valid, theta, depth_m, hand='allegro', name='contactdb+apple'):
@@ -39,3 +40,18 @@ def test_mean_over_hands_and_report_files(tmp_path):
     assert table.startswith('| model | Allegro Succ. %') and '| fullset | 50.00' in table
     assert (tmp_path / 'metrics.png').stat().st_size > 10000
     assert 'paper fullset' in markdown_table([evaluation])
+    assert "paper's 4 hands" not in table                     # two hands: the mean is all there is
+
+
+def test_the_table_adds_the_mean_over_the_papers_four_hands_when_robotiq_is_in_it():
+    hands = {'ezgripper': [True, True], 'barrett': [True, False], 'robotiq_3finger': [False, False],
+             'allegro': [True, False], 'shadowhand': [False, False]}
+    results = [_result(valid, [[0.0], [1.0]], [0.0, 0.0], hand=hand) for hand, valid in hands.items()]
+    evaluation = report('fullset', results, {}, bootstrap=20)
+    assert evaluation.mean.success_pct.value == 40.0
+    assert paper_hands_mean(evaluation).success_pct.value == 50.0
+    header, _, row, paper = markdown_table([evaluation]).split('\n')
+    assert header.endswith("| Mean Succ. % | Div. rad | Col. mm "
+                           "| Mean of the paper's 4 hands Succ. % | Div. rad | Col. mm |")
+    assert row.split(' | ')[-6].startswith('40.00') and row.split(' | ')[-3].startswith('50.00')
+    assert paper.endswith('| – | – | – | 44.73 | 0.214 | 15.41 |')

@@ -9,7 +9,9 @@ as the mean over hands:
 * collision depth: maximum penetration of hand into object per successful grasp, averaged, mm;
 
 with bootstrap 95 % intervals (grasps resampled within each object), fixed seeds. Writes JSON, a Markdown
-table laid out like the paper's Table 1, and bar plots (PNG).
+table laid out like the paper's Table 1, and bar plots (PNG). The paper leaves Robotiq-3F out of its mean;
+when a row has it, the table also shows the mean over the paper's four hands, the figure the paper's
+44.73 % compares to.
 """
 from dataclasses import asdict, dataclass, field
 import json
@@ -21,6 +23,8 @@ from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
 PAPER_FULLSET = {'success_pct': 44.73, 'diversity_rad': 0.214, 'collision_mm': 15.41}
+# The hands the paper's means are over (its Robotiq-3F model collided with itself in Isaac Gym).
+PAPER_HANDS = ('ezgripper', 'barrett', 'allegro', 'shadowhand')
 
 
 @dataclass
@@ -109,6 +113,13 @@ def mean_metrics(per_hand: dict) -> HandMetrics:
                        successes=sum(m.successes for m in per_hand.values()))
 
 
+def paper_hands_mean(evaluation: 'EvaluationReport') -> HandMetrics | None:
+    """Mean over the paper's four hands, when the row has them and more (else the plain mean is that)."""
+    if set(evaluation.per_hand) <= set(PAPER_HANDS) or not all(h in evaluation.per_hand for h in PAPER_HANDS):
+        return None
+    return mean_metrics({hand: evaluation.per_hand[hand] for hand in PAPER_HANDS})
+
+
 def evaluate(sample, judge, hands=HAND_NAMES, objects=None, n_per_object: int = 64, seed: int = 0,
              progress=None) -> list:
     """Sample and judge ``n_per_object`` grasps per (hand, test object); return the ObjectResults.
@@ -137,23 +148,27 @@ def report(model: str, results: list, settings: dict, bootstrap: int = 1000) -> 
     return EvaluationReport(model, per_hand, mean_metrics(per_hand), settings)
 
 
+def _cells(metrics: HandMetrics) -> list:
+    success = metrics.success_pct
+    return [f'{success.value:.2f} [{success.low:.1f}, {success.high:.1f}]',
+            f'{metrics.diversity_rad.value:.3f}', f'{metrics.collision_mm.value:.2f}']
+
+
 def markdown_table(reports: list) -> str:
-    """Rows like the paper's Table 1: per hand Succ. / Div. / Col., then the mean."""
+    """Rows like the paper's Table 1: per hand Succ. / Div. / Col., the mean, and the paper's 4-hand mean."""
     hands = list(dict.fromkeys(h for r in reports for h in r.per_hand))
-    header = '| model | ' + ' | '.join(f'{hand_spec(h).display_name} Succ. % | Div. rad | Col. mm'
-                                       for h in hands) + ' | Mean Succ. % | Div. rad | Col. mm |'
-    rule = '|---' * (1 + 3 * (len(hands) + 1)) + '|'
-    rows = [header, rule]
+    four_hand = all(paper_hands_mean(r) is not None for r in reports)
+    groups = [f'{hand_spec(h).display_name} Succ. %' for h in hands] + ['Mean Succ. %']
+    groups += ['Mean of the paper\'s 4 hands Succ. %'] if four_hand else []
+    header = '| model | ' + ' | '.join(f'{group} | Div. rad | Col. mm' for group in groups) + ' |'
+    rows = [header, '|---' * (1 + 3 * len(groups)) + '|']
     for r in reports:
-        cells = []
-        for metrics in [r.per_hand[h] for h in hands] + [r.mean]:
-            cells += [f'{metrics.success_pct.value:.2f} [{metrics.success_pct.low:.1f}, '
-                      f'{metrics.success_pct.high:.1f}]', f'{metrics.diversity_rad.value:.3f}',
-                      f'{metrics.collision_mm.value:.2f}']
+        cells = [cell for h in hands for cell in _cells(r.per_hand[h])] + _cells(r.mean)
+        cells += _cells(paper_hands_mean(r)) if four_hand else []
         rows.append(f'| {r.model} | ' + ' | '.join(cells) + ' |')
-    rows.append('| paper fullset (Isaac Gym, MultiDex, no Robotiq-3F) | ' + ' | '.join(
-        ['–'] * 3 * len(hands)) + f' | {PAPER_FULLSET["success_pct"]} | {PAPER_FULLSET["diversity_rad"]} | '
-        f'{PAPER_FULLSET["collision_mm"]} |')
+    paper = [str(PAPER_FULLSET[key]) for key in ('success_pct', 'diversity_rad', 'collision_mm')]
+    blanks = ['–'] * 3 * (len(hands) + (1 if four_hand else 0))
+    rows.append('| paper fullset (Isaac Gym, MultiDex, no Robotiq-3F) | ' + ' | '.join(blanks + paper) + ' |')
     return '\n'.join(rows)
 
 
