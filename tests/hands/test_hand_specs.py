@@ -17,19 +17,6 @@ def _config(model, theta):
     return torch.cat([torch.zeros(1, 6, dtype=model.dtype), theta.view(1, -1)], dim=1)
 
 
-def _joints_above(model) -> dict:
-    """Collision link -> the set of joints that move it."""
-    above = {}
-
-    def walk(frame, joints):
-        joints = joints | {frame.joint.name}
-        above[frame.link.name] = joints
-        for child in frame.children:
-            walk(child, joints)
-    walk(model.chain._root, frozenset())
-    return {link: above[link] for link in model.collision_links}
-
-
 def _link_centroid(model, theta, link_index):
     cloud = model.surface_cloud(_config(model, theta))
     return cloud.points[0][model.surface_link_index == link_index].mean(0)
@@ -44,7 +31,7 @@ def _rule_says(model, theta, joint):
     palm_index = model.collision_links.index(model.spec.palm_link)
     palm = _link_centroid(model, theta, palm_index)
     grasp_point = palm + CLOSING_RULE_REACH_M * model.approach_axis(_config(model, theta))[0]
-    above = _joints_above(model)
+    above = model.joints_moving_links()
     moved = [i for i, link in enumerate(model.collision_links) if joint in above[link]]
     tip = max(moved, key=lambda i: float((_link_centroid(model, theta, i) - palm).norm()))
     nudged = theta.clone()

@@ -164,6 +164,18 @@ class HandModel:
         return self.lower + unit * (self.upper - self.lower)
 
     # ------------------------------------------------------------------ kinematics
+    def joints_moving_links(self) -> dict:
+        """Collision link name -> the frozenset of joints that move it (those on its path to the root)."""
+        above = {}
+
+        def walk(frame, joints):
+            joints = joints | {frame.joint.name}
+            above[frame.link.name] = joints
+            for child in frame.children:
+                walk(child, joints)
+        walk(self.chain._root, frozenset())
+        return {link: above[link] for link in self.collision_links}
+
     def link_transforms(self, config: torch.Tensor) -> torch.Tensor:
         """Return the world transforms (B, L, 4, 4) of the links with collision geometry."""
         _check_tensor('config', config, (6 + self.dof,))

@@ -88,15 +88,8 @@ def _back_off(hand_model, geometry, rotations, centre, axis, opened) -> np.ndarr
 
 def _joint_moves_link(hand_model: HandModel) -> np.ndarray:
     """(dof, L) bool: whether each of the hand's joints moves each of its collision links."""
-    joints_above = {}
-
-    def walk(frame, joints):
-        joints = joints | {frame.joint.name}
-        joints_above[frame.link.name] = joints
-        for child in frame.children:
-            walk(child, joints)
-    walk(hand_model.chain._root, frozenset())
-    return np.array([[name in joints_above[link] for link in hand_model.collision_links]
+    above = hand_model.joints_moving_links()
+    return np.array([[name in above[link] for link in hand_model.collision_links]
                      for name in hand_model.joint_names])
 
 
