@@ -157,8 +157,7 @@ class PhysicsNode(Node):
             response.grasps, result = self._validate(request.grasps, request.cloud, request.mesh)
             response.num_valid = int(result.extras['valid'].sum())
             response.success = True
-            response.message = (f'{response.num_valid} of {len(result)} grasps valid '
-                                f'({self._validator.params.protocol_tag})')
+            response.message = self._outcome(result)
         except INPUT_ERRORS + (BadRequest,) as error:
             response.success = False
             response.message = str(error)
@@ -183,9 +182,12 @@ class PhysicsNode(Node):
             self._status.publish(String(data=text))
             return
         self._publisher.publish(validated)
-        n_valid, tag = int(result.extras['valid'].sum()), self._validator.params.protocol_tag
-        text = f'request {msg.request_id!r}: {n_valid} of {len(result)} grasps valid ({tag})'
-        self._status.publish(String(data=text))
+        self._status.publish(String(data=f'request {msg.request_id!r}: {self._outcome(result)}'))
+
+    def _outcome(self, result) -> str:
+        """Return '<valid> of <n> grasps valid (<protocol>)', answering a service call or a topic batch."""
+        return (f'{int(result.extras["valid"].sum())} of {len(result)} grasps valid '
+                f'({self._validator.params.protocol_tag})')
 
 
 def main(args=None):

@@ -115,7 +115,7 @@ def mean_metrics(per_hand: dict) -> HandMetrics:
 
 def paper_hands_mean(evaluation: 'EvaluationReport') -> HandMetrics | None:
     """Mean over the paper's four hands, when the row has them and more (else the plain mean is that)."""
-    if set(evaluation.per_hand) <= set(PAPER_HANDS) or not all(h in evaluation.per_hand for h in PAPER_HANDS):
+    if not set(PAPER_HANDS) < set(evaluation.per_hand):
         return None
     return mean_metrics({hand: evaluation.per_hand[hand] for hand in PAPER_HANDS})
 
