@@ -15,3 +15,10 @@ def sphere_field():
     """Return a 4 cm sphere as the synthesis sees objects."""
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=SPHERE_RADIUS_M)
     return ObjectField.from_mesh('sphere', mesh, n_points=1024, n_penetration_points=64, grid=32)
+
+
+@pytest.fixture(scope='session')
+def small_sphere_field():
+    """Return a sphere of 2.5 cm radius, inside the Robotiq-3F's flexion aperture: for scissor grasps."""
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.025)
+    return ObjectField.from_mesh('small sphere', mesh, n_points=1024, n_penetration_points=64, grid=32)

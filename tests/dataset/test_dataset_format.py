@@ -125,3 +125,17 @@ def test_command_makes_a_shard_and_resumes(tmp_path, capsys):
     assert shard['n_tried'] == 2 and shard['validated'] in (True, False)
     if not shard['validated']:
         assert shard['n_valid'] is None
+
+
+def test_scissor_shards_sit_beside_flexion_shards(tmp_path, capsys):
+    args = ['--mode', 'scissor', '--objects', 'contactdb+cube_small', '--batch-size', '2', '--steps', '2',
+            '--out', str(tmp_path)]
+    assert cli.main(args) == 0                                    # no --hands: the hands with the mode
+    assert '1 shards to make' in capsys.readouterr().err
+    assert shard_done(tmp_path, 'robotiq_3finger', 'contactdb+cube_small', 0, 'scissor')
+    assert not shard_done(tmp_path, 'robotiq_3finger', 'contactdb+cube_small', 0)
+    shard = read_index(tmp_path)['shards'][0]
+    assert shard['grasp_mode'] == 'scissor' and shard['config']['grasp_mode'] == 'scissor'
+    assert shard['file'] == 'robotiq_3finger/contactdb+cube_small__seed0-scissor.npz'
+    assert cli.main(['--mode', 'scissor', '--hands', 'allegro', '--out', str(tmp_path)]) == 2
+    assert "allegro lack it; hands with it: ['robotiq_3finger']" in capsys.readouterr().err

@@ -39,3 +39,21 @@ def test_same_seed_same_grasps_other_seed_other_grasps(sphere_field):
     assert torch.equal(first.config, again.config)
     assert torch.equal(first.contact_index, again.contact_index)
     assert not torch.allclose(first.config, other.config)
+
+
+def test_scissor_mode_pinches_a_small_sphere_between_fingers_b_and_c(small_sphere_field):
+    model = cached_hand_model('robotiq_3finger', 1024)
+    config = SynthesisConfig.for_mode('scissor', batch_size=8, n_hand_points=256).with_steps(200)
+    start = initial_configs(model, small_sphere_field, 8, torch.Generator().manual_seed(0), config.init,
+                            'scissor')
+    knuckles = [model.joint_names.index(joint) for joint, _ in model.spec.scissor_joints]
+    assert torch.equal(start[:, 6:][:, knuckles], model.upper[knuckles].expand(8, -1))   # fully open
+    result = optimize_grasps(model, small_sphere_field, config, seed=1)
+    assert result.energy.total.mean() < 0.9 * result.initial_energy.mean()
+    pads = model.pad_index('scissor')[result.contact_index]
+    assert set(model.surface_finger_labels[pads].unique().tolist()) <= {2, 3}       # fingers B and C
+
+
+def test_an_unknown_grasp_mode_is_refused():
+    with pytest.raises(ValueError, match="unknown grasp mode 'fist'"):
+        SynthesisConfig(grasp_mode='fist')

@@ -26,3 +26,19 @@ def test_report_figures_come_from_the_shards(tmp_path):
     assert ('All hands: 2 kept grasps on training objects, 98 missing to 100 per (hand, training object) '
             'pair; the fullest pair has 2 (allegro, contactdb+cube_small).') in text
     assert (tmp_path / 'report' / 'allegro_penetration.png').exists()
+    assert '| Allegro | flexion | 3 | 6 | 50.0 | 300 |' in text            # shards without a mode: flexion
+
+
+def test_report_splits_yield_by_grasp_mode(tmp_path):
+    root = tmp_path / 'data'
+    for seed, (mode, n_valid) in enumerate([('flexion', 1), ('scissor', 4)]):
+        grasps = _random_grasps('robotiq_3finger', n=4, seed=seed)
+        grasps.extras.update(valid=np.arange(4) < n_valid, physics_penetration_m=np.zeros(4),
+                             physics_validated=np.ones(4, dtype=bool))
+        write_shard(root, grasps, {'hand': 'robotiq_3finger', 'object': grasps.object_name, 'split': 'train',
+                                   'seed': seed, 'grasp_mode': mode, 'n_tried': 4, 'n_valid': n_valid,
+                                   'validated': True, 'seconds': 18.0})
+    rebuild_index(root)
+    text = report.markdown(report.hand_summaries(root), root)
+    assert '| Robotiq-3F | flexion | 1 | 4 | 25.0 | 200 |' in text
+    assert '| Robotiq-3F | scissor | 4 | 4 | 100.0 | 800 |' in text

@@ -90,7 +90,7 @@ def test_surface_points_lie_on_the_meshes(model):
 def test_every_finger_has_points_and_pads(model):
     labels = set(model.surface_finger_labels.tolist())
     assert labels == set(range(len(model.spec.finger_names)))
-    pad_labels = set(model.surface_finger_labels[model.contact_candidate_index].tolist())
+    pad_labels = set(model.surface_finger_labels[model.pad_index()].tolist())
     assert pad_labels == set(range(1, len(model.spec.finger_names)))
 
 

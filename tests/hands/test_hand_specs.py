@@ -77,7 +77,7 @@ def test_pads_face_the_grasp_point_in_the_open_hand(model):
     cloud = model.surface_cloud(config)
     palm = cloud.points[0][model.surface_link_index == model.collision_links.index(model.spec.palm_link)]
     grasp_point = palm.mean(0) + CLOSING_RULE_REACH_M * model.approach_axis(config)[0]
-    pads = model.contact_candidate_index
+    pads = model.pad_index()
     toward = grasp_point - cloud.points[0][pads]
     facing = (cloud.normals[0][pads] * toward).sum(-1) / toward.norm(dim=-1)
     assert (facing > 0).double().mean() > 0.85          # Robotiq-3F was 0.14 when positive meant closing
@@ -97,7 +97,64 @@ def test_approach_axis_points_from_the_palm_to_the_pads(model):
 def test_pregrasp_never_closes_a_joint_past_the_grasp(model):
     theta = model.random_theta(64, torch.Generator().manual_seed(0))
     opened = model.pregrasp_theta(theta)
-    signs = model.closing_signs
-    assert (signs * (opened - theta) <= 1e-12).all()                       # flexion joints only open
-    assert torch.equal(opened[:, signs == 0], theta[:, signs == 0])        # spreads kept
+    signs = model.closing_signs + model.scissor_signs
+    assert (signs * (opened - theta) <= 1e-12).all()                       # closing joints only open
+    assert torch.equal(opened[:, signs == 0], theta[:, signs == 0])        # other spreads kept
     assert torch.equal(opened, model.clamp_theta(opened))
+
+
+def _tip_index(model, joint):
+    """Return the collision link that ``joint`` moves farthest from the palm (its fingertip)."""
+    theta = model.clamp_theta(torch.zeros(model.dof, dtype=model.dtype))
+    palm = _link_centroid(model, theta, model.collision_links.index(model.spec.palm_link))
+    above = model.joints_moving_links()
+    moved = [i for i, link in enumerate(model.collision_links) if joint in above[link]]
+    return max(moved, key=lambda i: float((_link_centroid(model, theta, i) - palm).norm()))
+
+
+def test_scissor_joints_close_their_fingers_onto_each_other():
+    model = HandModel('robotiq_3finger', dtype=torch.float64, n_surface_points=512)
+    assert model.spec.grasp_modes == ('flexion', 'scissor')
+    assert set(dict(model.spec.scissor_joints)) <= set(model.spec.abduction_joints)
+    tips = {joint: _tip_index(model, joint) for joint, _ in model.spec.scissor_joints}
+    theta = (model.lower + model.upper) / 2
+    for joint, sign in model.spec.scissor_joints:
+        other = next(tip for other_joint, tip in tips.items() if other_joint != joint)
+        gap = float((_link_centroid(model, theta, tips[joint]) - _link_centroid(model, theta, other)).norm())
+        nudged = theta.clone()
+        nudged[model.joint_names.index(joint)] += sign * 0.05
+        moved = _link_centroid(model, nudged, tips[joint])
+        closer = float((moved - _link_centroid(model, theta, other)).norm())
+        assert closer < gap - 0.002, f'{joint}: turning it by {sign:+d} does not close on the other finger'
+
+
+def test_scissor_pads_face_the_other_finger():
+    model = HandModel('robotiq_3finger', dtype=torch.float64, n_surface_points=512)
+    cloud = model.surface_cloud(_config(model, model.clamp_theta(torch.zeros(model.dof, dtype=model.dtype))))
+    pads = model.pad_index('scissor')
+    labels = model.surface_finger_labels[pads]
+    assert set(labels.tolist()) == {2, 3}                                 # fingers B and C only
+    points, normals = cloud.points[0][pads], cloud.normals[0][pads]
+    for label, other in ((2, 3), (3, 2)):
+        toward = points[labels == other].mean(0) - points[labels == label]
+        facing = (normals[labels == label] * toward).sum(-1) / toward.norm(dim=-1)
+        assert (facing > 0).double().mean() > 0.85
+
+
+def test_robotiq_flexion_alone_cannot_pinch_a_small_object():
+    """Why the scissor mode exists: the closed-most flexion posture leaves A and B/C far apart."""
+    model = HandModel('robotiq_3finger', dtype=torch.float64, n_surface_points=512)
+    signs = model.closing_signs
+    closed = torch.where(signs < 0, model.lower, torch.where(signs > 0, model.upper, torch.zeros_like(signs)))
+    cloud = model.surface_cloud(_config(model, closed))
+    pads = model.pad_index()
+    points, labels = cloud.points[0][pads], model.surface_finger_labels[pads]
+    aperture = torch.cdist(points[labels == 1], points[labels != 1]).min()
+    assert aperture > 0.06
+
+
+def test_hands_without_a_mode_say_so():
+    model = HandModel('allegro', n_surface_points=256)
+    assert model.spec.grasp_modes == ('flexion',)
+    with pytest.raises(ValueError, match="no grasp mode 'scissor'"):
+        model.pad_index('scissor')

@@ -7,9 +7,10 @@ Example (2 hands x 2 training objects, 32 candidates each, 2 worker processes)::
 
 Shards already on disk are skipped; every shard is written atomically and index.json is rebuilt after
 each, so an interrupted run continues where it stopped. ``--seeds`` adds further shards per pair.
+``--mode scissor`` synthesizes scissor grasps (Robotiq-3F: small objects pinched between fingers B and C)
+into their own shards; without ``--hands`` it takes the hands that have the mode.
 """
 import argparse
-from dataclasses import replace
 from functools import partial
 import multiprocessing
 import os
@@ -17,7 +18,7 @@ from pathlib import Path
 import sys
 import time
 
-from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from dexgrasp_hands.hand_specs import GRASP_MODES, HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
 from .config import SynthesisConfig
@@ -30,6 +31,18 @@ def _objects(names: list) -> list:
     for name in names:
         chosen += split['train'] + split['test'] if name == 'all' else split.get(name, [name])
     return list(dict.fromkeys(chosen))
+
+
+def _hands(names: list | None, mode: str) -> list:
+    """Return the hands to run: the named ones (each must have ``mode``), else all that have it."""
+    if names is None:
+        return [name for name in HAND_NAMES if mode in hand_spec(name).grasp_modes]
+    hands = [hand_spec(name).name for name in names]
+    lacking = [hand for hand in hands if mode not in hand_spec(hand).grasp_modes]
+    if lacking:
+        having = [name for name in HAND_NAMES if mode in hand_spec(name).grasp_modes]
+        raise ValueError(f'grasp mode {mode!r}: {", ".join(lacking)} lack it; hands with it: {having}')
+    return hands
 
 
 _IN_PROCESS_VALIDATOR = None
@@ -57,7 +70,8 @@ def _run_job(job, in_pool: bool = False):
     write_shard(out, grasps, metadata)
     if gallery:
         from .gallery import render_gallery
-        render_gallery(grasps, Path(out) / 'gallery' / f'{shard_stem(hand, object_name, seed)}.png')
+        stem = shard_stem(hand, object_name, seed, config.grasp_mode)
+        render_gallery(grasps, Path(out) / 'gallery' / f'{stem}.png')
     return metadata
 
 
@@ -65,7 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the command's argument parser."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES), help='hand names (default: all five)')
+    parser.add_argument('--hands', nargs='+', help='hand names (default: all five, or those with --mode)')
+    parser.add_argument('--mode', choices=GRASP_MODES, default='flexion',
+                        help='grasp mode: which joints close the grasp (default flexion; HandSpec)')
     parser.add_argument('--objects', nargs='+', default=['train'],
                         help="object names, or 'train', 'test', 'all' (MultiDex split); default train")
     parser.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
@@ -82,15 +98,15 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from tqdm import tqdm
     try:
-        hands = [hand_spec(hand).name for hand in args.hands]
+        hands = _hands(args.hands, args.mode)
     except ValueError as error:
         print(error, file=sys.stderr)
         return 2
-    config = replace(SynthesisConfig(batch_size=args.batch_size)).with_steps(args.steps)
+    config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery)
             for obj in _objects(args.objects) for hand in hands for seed in args.seeds
-            if not shard_done(args.out, hand, obj, seed)]
+            if not shard_done(args.out, hand, obj, seed, args.mode)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
     with tqdm(total=len(jobs), unit='shard') as bar:

@@ -10,6 +10,8 @@ from dataclasses import asdict, dataclass, field, replace
 import hashlib
 import json
 
+from dexgrasp_hands.hand_specs import GRASP_MODES
+
 
 @dataclass(frozen=True)
 class EnergyWeights:
@@ -34,6 +36,11 @@ class InitSettings:
     spread_fraction: float = 0.5     # abduction joints: uniform in this central fraction of their range
 
 
+# A scissor grasp (HandSpec's grasp modes) starts with the object already between the open fingers: the
+# centroid of the flanks 1 to 3 cm inside the hull, i.e. near the middle of the small objects it is for.
+SCISSOR_INIT = InitSettings(distance_lower_m=-0.03, distance_upper_m=-0.01)
+
+
 @dataclass(frozen=True)
 class AnnealSettings:
     """Annealed RMSProp with Metropolis acceptance and contact resampling (DexGraspNet's schedule)."""
@@ -52,6 +59,7 @@ class AnnealSettings:
 class SynthesisConfig:
     """Everything a synthesis run depends on, besides the hand, the object and the seed."""
 
+    grasp_mode: str = 'flexion'       # which joints close the grasp, which surfaces touch (GRASP_MODES)
     batch_size: int = 64
     n_contacts: int = 4
     n_hand_points: int = 512          # hand surface points (hand-into-object penetration)
@@ -66,6 +74,17 @@ class SynthesisConfig:
     # candidate filter before physics: contacts within this of the surface, penetration below this
     max_contact_distance_m: float = 0.01
     max_penetration_m: float = 0.005
+
+    def __post_init__(self):
+        """Refuse a grasp mode no hand has."""
+        if self.grasp_mode not in GRASP_MODES:
+            raise ValueError(f'unknown grasp mode {self.grasp_mode!r}; the modes are {list(GRASP_MODES)}')
+
+    @classmethod
+    def for_mode(cls, grasp_mode: str = 'flexion', **settings) -> 'SynthesisConfig':
+        """Return the settings of a grasp mode: a scissor grasp starts with the object between the fingers."""
+        settings.setdefault('init', SCISSOR_INIT if grasp_mode == 'scissor' else InitSettings())
+        return cls(grasp_mode=grasp_mode, **settings)
 
     def to_dict(self) -> dict:
         """Return the settings as plain JSON-able data."""

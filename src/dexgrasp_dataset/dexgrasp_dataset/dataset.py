@@ -5,16 +5,18 @@ Layout (``DATASET_VERSION`` 1) under a root folder::
     index.json                        {"format": "dexgrasp_grasp_dataset", "version": 1, "shards": [...]}
     <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 1), one row per grasp
     <hand>/<object>__seed<k>.json     the shard's metadata (what index.json lists)
+    <hand>/<object>__seed<k>-<mode>.* the same for a grasp mode other than 'flexion' (e.g. 'scissor')
 
 Per grasp (GraspSet arrays): ``rotation`` (3, 3) and ``translation`` (3,) of the hand base in the object
 frame (metres), ``theta`` (dof,) in ``HandModel.joint_names`` order, and extras: ``energy`` and its terms
 (``energy_fc``, ``energy_distance``, ...), ``contact_distance_m`` (largest contact-to-surface distance),
 ``penetration_m`` (geometric, ``synthesis.penetration_depth``), ``candidate_ok`` (passes the geometric
 pre-filter), ``physics_validated``, and when validated ``valid``, ``displacement_m`` (6,) and
-``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``n_tried``, ``n_candidate_ok``,
-``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU seconds of the synthesis), the
-synthesis config and its tag. ``index.json`` is rebuilt from the metadata files, so a crash between a
-shard and the index loses nothing. Files are written to a temporary name and renamed (atomic).
+``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``grasp_mode`` (absent: flexion),
+``n_tried``, ``n_candidate_ok``, ``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU
+seconds of the synthesis), the synthesis config and its tag. ``index.json`` is rebuilt from the metadata
+files, so a crash between a shard and the index loses nothing. Files are written to a temporary name and
+renamed (atomic).
 """
 from dataclasses import dataclass
 from functools import lru_cache
@@ -53,9 +55,10 @@ class PoseTolerance:
 DISTINCT_TOLERANCE = PoseTolerance()
 
 
-def shard_stem(hand: str, object_name: str, seed: int) -> str:
-    """Return ``<hand>/<object>__seed<k>`` (relative to the root)."""
-    return f'{hand_spec(hand).name}/{object_name}__seed{seed}'
+def shard_stem(hand: str, object_name: str, seed: int, grasp_mode: str = 'flexion') -> str:
+    """Return ``<hand>/<object>__seed<k>``, with ``-<mode>`` for other grasp modes (relative to the root)."""
+    suffix = '' if grasp_mode == 'flexion' else f'-{grasp_mode}'
+    return f'{hand_spec(hand).name}/{object_name}__seed{seed}{suffix}'
 
 
 def _atomic_write_bytes(path: Path, write) -> None:
@@ -75,7 +78,8 @@ def _atomic_write_bytes(path: Path, write) -> None:
 def write_shard(root, grasps: GraspSet, metadata: dict) -> Path:
     """Write one shard (npz, then its metadata JSON, both atomically); return the npz path."""
     root = Path(root)
-    stem = shard_stem(grasps.hand, grasps.object_name, int(metadata['seed']))
+    stem = shard_stem(grasps.hand, grasps.object_name, int(metadata['seed']),
+                      metadata.get('grasp_mode', 'flexion'))
     npz_path = root / f'{stem}.npz'
     _atomic_write_bytes(npz_path, grasps.save)
     metadata = dict(metadata, file=f'{stem}.npz', dataset_version=DATASET_VERSION)
@@ -83,9 +87,9 @@ def write_shard(root, grasps: GraspSet, metadata: dict) -> Path:
     return npz_path
 
 
-def shard_done(root, hand: str, object_name: str, seed: int) -> bool:
+def shard_done(root, hand: str, object_name: str, seed: int, grasp_mode: str = 'flexion') -> bool:
     """Return True when the shard and its metadata are both on disk."""
-    stem = Path(root) / shard_stem(hand, object_name, seed)
+    stem = Path(root) / shard_stem(hand, object_name, seed, grasp_mode)
     return stem.with_suffix('.npz').exists() and stem.with_suffix('.json').exists()
 
 

@@ -63,7 +63,7 @@ class GraspEnergy:
         self.object = object_field
         self.config = config
         self.weights: EnergyWeights = config.weights
-        self.candidate_index = hand_model.contact_candidate_index
+        self.candidate_index = hand_model.pad_index(config.grasp_mode)
         self.n_candidates = len(self.candidate_index)
         labels = hand_model.surface_finger_labels
         links = hand_model.surface_link_index

@@ -5,6 +5,10 @@ axis (``HandSpec.approach_axis``) is aimed at the object along -n jittered withi
 angle about that axis, and the hand's grasp point (the centroid of its finger pads in the pre-grasp posture)
 is put a random distance back from p. Flexion joints start near the pre-grasp (open) posture, abduction
 joints at random spreads.
+
+In the scissor grasp mode (HandSpec) the grasp point is the centroid of the fingers' facing flanks, the
+scissor joints start fully open, and ``SCISSOR_INIT`` puts the grasp point inside the hull, so that the
+object starts between the open fingers and closing the scissor joints pinches it.
 """
 import math
 
@@ -39,16 +43,25 @@ def rotation_aligning(source: torch.Tensor, target: torch.Tensor) -> torch.Tenso
     return _axis_angle_matrix(axis, torch.atan2(sin, cos))
 
 
-def _open_config(hand_model) -> torch.Tensor:
+def _scissors_opened(hand_model, theta: torch.Tensor) -> torch.Tensor:
+    """Return ``theta`` with the scissor joints at their open limits (the side away from closing)."""
+    signs = hand_model.scissor_signs
+    open_limit = torch.where(signs < 0, hand_model.upper, hand_model.lower)
+    return torch.where(signs != 0, open_limit.expand_as(theta), theta)
+
+
+def _open_config(hand_model, mode: str = 'flexion') -> torch.Tensor:
     """Return the open (pre-grasp) hand at the origin, unrotated: (1, 6 + dof)."""
     theta = hand_model.pregrasp_theta(hand_model.clamp_theta(torch.zeros(1, hand_model.dof,
                                                                          dtype=hand_model.dtype)))
+    if mode == 'scissor':
+        theta = _scissors_opened(hand_model, theta)
     return torch.cat([torch.zeros(1, 6, dtype=hand_model.dtype), theta], dim=-1)
 
 
-def grasp_point(hand_model) -> torch.Tensor:
-    """Centroid (3,) of the finger pads in the base frame, open (pre-grasp) posture."""
-    return hand_model.contact_candidates(_open_config(hand_model))[0].mean(dim=0).detach()
+def grasp_point(hand_model, mode: str = 'flexion') -> torch.Tensor:
+    """Centroid (3,) of the grasp mode's pads in the base frame, open (pre-grasp) posture."""
+    return hand_model.contact_candidates(_open_config(hand_model, mode), mode)[0].mean(dim=0).detach()
 
 
 def approach_axis(hand_model) -> torch.Tensor:
@@ -57,7 +70,7 @@ def approach_axis(hand_model) -> torch.Tensor:
 
 
 def initial_configs(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
-                    settings: InitSettings = InitSettings()) -> torch.Tensor:
+                    settings: InitSettings = InitSettings(), mode: str = 'flexion') -> torch.Tensor:
     """Return ``batch`` starting configurations (B, 6 + dof), deterministic for the generator's state."""
     dtype = hand_model.dtype
     hull: trimesh.Trimesh = object_field.hull
@@ -80,7 +93,7 @@ def initial_configs(hand_model, object_field: ObjectField, batch: int, generator
     distance_range = settings.distance_upper_m - settings.distance_lower_m
     distance = settings.distance_lower_m + uniform(batch) * distance_range
     centre = p - approach * distance[:, None]
-    translation = centre - torch.einsum('bij,j->bi', rotation, grasp_point(hand_model))
+    translation = centre - torch.einsum('bij,j->bi', rotation, grasp_point(hand_model, mode))
     # joints: open posture plus jitter; abduction joints at random spreads about the middle of their range
     span = hand_model.upper - hand_model.lower
     zero = torch.zeros(batch, hand_model.dof, dtype=dtype)
@@ -90,4 +103,6 @@ def initial_configs(hand_model, object_field: ObjectField, batch: int, generator
     middle = (hand_model.lower + hand_model.upper) / 2
     spread = middle + (uniform(batch, hand_model.dof) - 0.5) * settings.spread_fraction * span
     theta = hand_model.clamp_theta(torch.where(is_spread, spread, theta))
+    if mode == 'scissor':
+        theta = _scissors_opened(hand_model, theta)
     return hand_model.config_from_pose(rotation, translation, theta)

@@ -4,7 +4,8 @@ For each hand: valid grasps per object, optimizer yield (valid / tried), valid g
 paper's diversity (standard deviation of the joint angles over the valid grasps, mean over joints, rad) and
 the distribution of penetration depth of the valid grasps (physics measure, mm), how many of them training
 keeps (no deeper than ``MAX_TRAINING_PENETRATION_M``, distinct) and, per training object, how many are
-missing to the target of 100, with the totals per hand and over all hands. Test objects are listed apart
+missing to the target of 100, with the totals per hand and over all hands, and the yield and throughput of
+each grasp mode (HandSpec: flexion, the Robotiq-3F's scissor pinch) apart. Test objects are listed apart
 (reference only, never trained on). Reads ``index.json`` and the shards; writes ``<out>/report.md``,
 ``<out>/<hand>_penetration.png`` and ``<out>/yield.png``.
 """
@@ -31,7 +32,8 @@ def hand_summaries(root: Path) -> dict:
     (``load_grasp_sets``). Only validated shards count.
     """
     summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0, 0]), 'split': {}, 'seconds': 0.0,
-                                     'theta': [], 'penetration_m': []})
+                                     'theta': [], 'penetration_m': [],
+                                     'modes': defaultdict(lambda: [0, 0, 0.0])})
     for shard in read_index(root)['shards']:
         if not shard.get('validated'):
             continue
@@ -40,6 +42,10 @@ def hand_summaries(root: Path) -> dict:
         counts[0] += int(shard['n_valid'])
         counts[1] += int(shard['n_tried'])
         summary['seconds'] += float(shard['seconds'])
+        mode = summary['modes'][shard.get('grasp_mode', 'flexion')]
+        mode[0] += int(shard['n_valid'])
+        mode[1] += int(shard['n_tried'])
+        mode[2] += float(shard['seconds'])
         summary['split'][shard['object']] = shard.get('split', 'train')
         grasps = GraspSet.load(root / shard['file'])
         valid = np.asarray(grasps.extras['valid'], dtype=bool)
@@ -134,6 +140,7 @@ def markdown(summaries: dict, root: Path) -> str:
               f'{progress["missing"]} missing to {TARGET_PER_PAIR} per (hand, training object) pair; '
               f'the fullest pair has {most} '
               f'({most_hand}, {most_object}).', '', '![yield](yield.png)', '']
+    lines += _mode_table(summaries)
     for hand in [h for h in HAND_NAMES if h in summaries]:
         lines += [f'## {hand_spec(hand).display_name}', '',
                   f'| object | split | valid | kept | tried | missing to {TARGET_PER_PAIR} kept |',
@@ -145,6 +152,16 @@ def markdown(summaries: dict, root: Path) -> str:
             lines.append(f'| {name} | {split[name]} | {valid} | {kept} | {tried} | {missing} |')
         lines += ['', f'![penetration]({hand}_penetration.png)', '']
     return '\n'.join(lines)
+
+
+def _mode_table(summaries: dict) -> list:
+    """Return Markdown lines: valid, tried, yield and valid / CPU-h per (hand, grasp mode)."""
+    lines = ['| hand | grasp mode | valid | tried | yield % | valid / CPU-h |', '|---|---|---|---|---|---|']
+    for hand in [h for h in HAND_NAMES if h in summaries]:
+        for mode, (valid, tried, seconds) in sorted(summaries[hand]['modes'].items()):
+            lines.append(f'| {hand_spec(hand).display_name} | {mode} | {valid} | {tried} | '
+                         f'{100.0 * valid / max(1, tried):.1f} | {valid / max(1e-9, seconds) * 3600:.0f} |')
+    return lines + ['']
 
 
 def main(argv=None) -> int:

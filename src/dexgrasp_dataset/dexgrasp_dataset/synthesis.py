@@ -27,9 +27,10 @@ def cached_object_field(name: str, n_points: int, n_penetration_points: int, gri
     return ObjectField.load(name, n_points=n_points, n_penetration_points=n_penetration_points, grid=grid)
 
 
-def shard_seed(hand: str, object_name: str, seed: int) -> int:
+def shard_seed(hand: str, object_name: str, seed: int, grasp_mode: str = 'flexion') -> int:
     """Return a stable per-shard seed (crc32 of the names), so shards differ but each is reproducible."""
-    return (zlib.crc32(f'{hand}|{object_name}'.encode()) + 1_000_003 * seed) % (2 ** 31 - 1)
+    names = f'{hand}|{object_name}' + ('' if grasp_mode == 'flexion' else f'|{grasp_mode}')
+    return (zlib.crc32(names.encode()) + 1_000_003 * seed) % (2 ** 31 - 1)
 
 
 def object_split(object_name: str) -> str:
@@ -50,7 +51,7 @@ def result_to_grasps(hand_model, object_field: ObjectField, result: Optimization
         rotation, translation, theta = hand_model.pose_from_config(result.config)
         theta = hand_model.clamp_theta(theta)
         clamped = hand_model.config_from_pose(rotation, translation, theta)
-        contacts = hand_model.contact_candidates(clamped)
+        contacts = hand_model.contact_candidates(clamped, config.grasp_mode)
         contacts = torch.gather(contacts, 1, result.contact_index.unsqueeze(-1).expand(-1, -1, 3))
         contact_distance = object_field.nearest(contacts)[0].amax(dim=1)
         penetration = penetration_depth(hand_model, object_field, clamped)
@@ -72,11 +73,13 @@ def synthesize_shard(hand: str, object_name: str, seed: int, config: SynthesisCo
     hand_model = cached_hand_model(hand, 1024)
     field = cached_object_field(object_name, config.n_object_points, config.n_object_penetration_points,
                                 config.object_sdf_grid)
-    result = optimize_grasps(hand_model, field, config, seed=shard_seed(hand_model.name, object_name, seed))
+    result = optimize_grasps(hand_model, field, config,
+                             seed=shard_seed(hand_model.name, object_name, seed, config.grasp_mode))
     grasps = validate(result_to_grasps(hand_model, field, result, config), object_name, validator)
     validated = bool(len(grasps)) and bool(grasps.extras['physics_validated'].all())
     metadata = {
         'hand': hand_model.name, 'object': object_name, 'split': object_split(object_name), 'seed': seed,
+        'grasp_mode': config.grasp_mode,
         'n_tried': len(grasps), 'n_candidate_ok': int(grasps.extras['candidate_ok'].sum()),
         'validated': validated, 'n_valid': int(grasps.extras['valid'].sum()) if validated else None,
         'seconds': round(result.seconds, 2), 'acceptance_rate': round(result.acceptance_rate, 3),

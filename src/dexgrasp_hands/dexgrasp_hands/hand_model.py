@@ -74,6 +74,9 @@ class HandModel:
         # +1 / -1: the direction that closes each flexion joint; 0 for spread joints (HandSpec's table)
         self.closing_signs = torch.tensor([self.spec.closing_sign(name) for name in self.joint_names],
                                           device=self.device, dtype=dtype)
+        # +1 / -1 for the spread joints that close a scissor grasp, 0 elsewhere (HandSpec.scissor_joints)
+        self.scissor_signs = torch.tensor([self.spec.scissor_sign(name) for name in self.joint_names],
+                                          device=self.device, dtype=dtype)
         self._build_surface(n_surface_points, seed)
 
     # ------------------------------------------------------------------ conversions
@@ -147,14 +150,14 @@ class HandModel:
         return self.lower + (theta_normalized + 1.0) * 0.5 * (self.upper - self.lower)
 
     def pregrasp_theta(self, theta: torch.Tensor) -> torch.Tensor:
-        """Return the opened posture for the approach: flexion joints opened to straight, spreads kept.
+        """Return the opened posture for the approach: closing joints opened to straight, spreads kept.
 
-        A flexion joint goes to 0 (the straight finger in every URDF here, clamped to the limits) unless
-        the grasp has it open further than that, so the approach never closes a finger past the grasp.
-        Which side is "open" is the joint's closing sign: on the Robotiq-3F it is the positive side.
+        A flexion or scissor joint goes to 0 (the straight finger in every URDF here, clamped to the limits)
+        unless the grasp has it open further than that, so the approach never closes a finger past the
+        grasp. Which side is "open" is the joint's closing sign: on the Robotiq-3F it is the positive side.
         """
         straight = self.clamp_theta(torch.zeros_like(theta))
-        signs = self.closing_signs.to(theta.device, theta.dtype)
+        signs = (self.closing_signs + self.scissor_signs).to(theta.device, theta.dtype)
         opened = torch.where(signs > 0, torch.minimum(theta, straight), torch.maximum(theta, straight))
         return torch.where(signs == 0, theta, opened)
 
@@ -190,10 +193,16 @@ class HandModel:
         normals = torch.einsum('bnij,nj->bni', rotations, self.surface_normals_local)
         return HandCloud(points, normals, self.surface_finger_labels, self.surface_link_index)
 
-    def contact_candidates(self, config: torch.Tensor) -> torch.Tensor:
-        """Return the posed finger-pad points (B, K, 3), the candidates for contacts."""
+    def contact_candidates(self, config: torch.Tensor, mode: str = 'flexion') -> torch.Tensor:
+        """Return the posed pad points (B, K, 3) of grasp mode ``mode``, the candidates for contacts."""
         cloud = self.surface_cloud(config)
-        return cloud.points[:, self.contact_candidate_index]
+        return cloud.points[:, self.pad_index(mode)]
+
+    def pad_index(self, mode: str = 'flexion') -> torch.Tensor:
+        """Return the indices into the surface cloud of the pads of grasp mode ``mode`` (HandSpec)."""
+        if mode not in self.pad_indices:
+            raise HandInputError(f'{self.name} has no grasp mode {mode!r}; it has {list(self.pad_indices)}')
+        return self.pad_indices[mode]
 
     def approach_axis(self, config: torch.Tensor) -> torch.Tensor:
         """Return the unit direction (B, 3) the palm faces, the way the hand approaches an object."""
@@ -277,7 +286,9 @@ class HandModel:
         self.surface_link_index = torch.as_tensor(np.concatenate(link_index), device=self.device)
         link_labels = torch.tensor([self.spec.finger_label(link) for link in self.collision_links])
         self.surface_finger_labels = link_labels[self.surface_link_index.cpu()].to(self.device)
-        self.contact_candidate_index = self._pad_points().nonzero().squeeze(1)
+        self.pad_indices = {'flexion': self._pad_points(self.spec.closing_sign).nonzero().squeeze(1)}
+        if 'scissor' in self.spec.grasp_modes:
+            self.pad_indices['scissor'] = self._pad_points(self.spec.scissor_sign).nonzero().squeeze(1)
         self._link_sdf_grids = None
 
     @property
@@ -289,18 +300,19 @@ class HandModel:
                                                         self.dtype)
         return self._link_sdf_grids
 
-    def _pad_points(self) -> torch.Tensor:
-        """Finger points whose normal faces the way the link moves when its nearest flexion joint closes.
+    def _pad_points(self, closing_sign) -> torch.Tensor:
+        """Finger points whose normal faces the way the link moves when its nearest closing joint closes.
 
-        Links moved only by a spread joint (finger bases on their knuckles) get no pads: moving sideways
-        is not closing, and its "facing" side is a finger's flank.
+        ``closing_sign(joint)`` says which joints close (non-zero) and which way: HandSpec.closing_sign for
+        flexion pads, so links moved only by a spread joint (finger bases on their knuckles) get none, as
+        moving sideways is not closing; HandSpec.scissor_sign for scissor pads, the fingers' facing flanks.
         """
         zero = torch.zeros(1, 6 + self.dof, device=self.device, dtype=self.dtype)
         cloud = self.surface_cloud(zero)
         points, normals = cloud.points[0], cloud.normals[0]
         is_pad = torch.zeros(len(points), dtype=torch.bool, device=self.device)
         for i, link in enumerate(self.collision_links):
-            joint_frame = self._closing_joint_frame(link)
+            joint_frame = self._closing_joint_frame(link, closing_sign)
             if joint_frame is None or self.spec.finger_label(link) == 0:
                 continue
             selected = self.surface_link_index == i
@@ -308,7 +320,7 @@ class HandModel:
                 joint_frame.name))[joint_frame.name].get_matrix()[0]
             axis = joint_transform[:3, :3] @ torch.as_tensor(joint_frame.joint.axis, dtype=self.dtype,
                                                              device=self.device)
-            axis = axis * self.spec.closing_sign(joint_frame.joint.name)      # the closing direction
+            axis = axis * closing_sign(joint_frame.joint.name)      # the closing direction
             lever = points[selected] - joint_transform[:3, 3]
             motion = torch.cross(axis.expand_as(lever), lever, dim=-1)
             speed = motion.norm(dim=-1).clamp(min=1e-9)
@@ -316,8 +328,8 @@ class HandModel:
             is_pad[selected] = facing > _PAD_NORMAL_COS
         return is_pad
 
-    def _closing_joint_frame(self, link: str):
-        """Return the frame of the nearest flexion joint (non-zero closing sign) at or above ``link``."""
+    def _closing_joint_frame(self, link: str, closing_sign):
+        """Return the frame of the nearest joint with a non-zero ``closing_sign`` at or above ``link``."""
         path = self.chain.find_frame(link)
         frames_by_child = {}
 
@@ -330,7 +342,7 @@ class HandModel:
         while frame is not None:
             name = frame.joint.name
             is_hand_joint = frame.joint.joint_type != 'fixed' and name in self.joint_names
-            if is_hand_joint and self.spec.closing_sign(name):
+            if is_hand_joint and closing_sign(name):
                 return frame
             frame, parent = (frames_by_child[parent.name] if parent is not None else (None, None))
         return None

@@ -25,6 +25,14 @@ and along the palm normal at once. ``tests/hands/test_hand_specs.py`` recomputes
 cannot rot. It agrees with the ShadowHand documentation (THJ4, the thumb's opposition, closes positive)
 and shows that every Robotiq-3F flexion joint closes *negative*: a positive ``joint_2`` folds the finger
 outward (its range, 0 to 1.22 rad, only opens the finger from its closed-most position).
+
+Grasp modes (``GRASP_MODES``) name which joints close a grasp and so which finger surfaces carry its contacts:
+``flexion`` (every hand) closes the flexion joints and touches with the finger pads; ``scissor`` closes the
+``scissor_joints`` (spread joints that turn two fingers toward each other) and touches with the fingers'
+facing flanks. Only the Robotiq-3F has it: with its flexion joints at their closed-most limits the
+fingertips of A and of B/C stay about 8 cm apart, so a lemon or a small cube can only be held the way the
+real gripper's scissor mode holds it, pinched between fingers B and C. A scissor joint closes in the
+direction that moves its fingertip toward the other scissor finger's tip (tested like the closing signs).
 """
 from dataclasses import dataclass, field
 import re
@@ -33,6 +41,7 @@ VIRTUAL_JOINTS = ('move_x', 'move_y', 'move_z', 'rot_r', 'rot_p', 'rot_y')
 POSE_DIM = 27          # h = (t, theta): 3 + 24, ShadowHand has the most joints
 MAX_FINGER_LABEL = 8
 CLOSING_RULE_REACH_M = 0.10   # the closing rule's grasp point lies this far in front of the palm (above)
+GRASP_MODES = ('flexion', 'scissor')
 
 
 def _closing(sign: int, *joints: str) -> tuple:
@@ -56,6 +65,7 @@ class HandSpec:
     abduction_joints: tuple = ()       # joints that spread fingers; kept as-is in the pre-grasp posture
     ignored_collision_links: tuple = ()  # links whose collision geometry is not part of the hand
     finger_names: tuple = field(default=())
+    scissor_joints: tuple = ()         # (spread joint, +1 | -1): turns two fingers onto each other (above)
 
     def finger_label(self, link_name: str) -> int:
         """Return the finger label of ``link_name`` (0 for palm/base links)."""
@@ -72,6 +82,15 @@ class HandSpec:
         if joint_name in self.abduction_joints:
             return 0
         raise KeyError(f'{self.name}: joint {joint_name!r} has no closing sign and is no abduction joint')
+
+    def scissor_sign(self, joint_name: str) -> int:
+        """Return +1 or -1, the direction that closes scissor joint ``joint_name``; 0 for other joints."""
+        return dict(self.scissor_joints).get(joint_name, 0)
+
+    @property
+    def grasp_modes(self) -> tuple:
+        """Return the grasp modes this hand has: always 'flexion', and 'scissor' with scissor joints."""
+        return ('flexion', 'scissor') if self.scissor_joints else ('flexion',)
 
 
 HAND_SPECS = {
@@ -104,7 +123,9 @@ HAND_SPECS = {
         closing_signs=_closing(-1, *(f'gripper_finger{finger}_joint_{j}'
                                      for finger in 'ABC' for j in (2, 3, 4))),
         abduction_joints=('gripper_fingerB_knuckle', 'gripper_fingerC_knuckle'),
-        finger_names=('palm', 'finger A', 'finger B', 'finger C')),
+        finger_names=('palm', 'finger A', 'finger B', 'finger C'),
+        # Negative turns B (at +y) and C (at -y) toward each other: the gripper's scissor mode.
+        scissor_joints=_closing(-1, 'gripper_fingerB_knuckle', 'gripper_fingerC_knuckle')),
     'allegro': HandSpec(
         name='allegro', class_id=3, display_name='Allegro', urdf='hands/allegro/allegro.urdf',
         base_link='base_link',
