@@ -135,7 +135,8 @@ def test_scissor_shards_sit_beside_flexion_shards(tmp_path, capsys):
     assert shard_done(tmp_path, 'robotiq_3finger', 'contactdb+cube_small', 0, 'scissor')
     assert not shard_done(tmp_path, 'robotiq_3finger', 'contactdb+cube_small', 0)
     shard = read_index(tmp_path)['shards'][0]
-    assert shard['grasp_mode'] == 'scissor' and shard['config']['grasp_mode'] == 'scissor'
+    assert shard['grasp_mode'] == 'scissor'
+    assert read_index(tmp_path)['configs'][shard['config_tag']]['grasp_mode'] == 'scissor'
     assert shard['file'] == 'robotiq_3finger/contactdb+cube_small__seed0-scissor.npz'
     assert cli.main(['--mode', 'scissor', '--hands', 'allegro', '--out', str(tmp_path)]) == 2
     assert "allegro lack it; hands with it: ['robotiq_3finger']" in capsys.readouterr().err

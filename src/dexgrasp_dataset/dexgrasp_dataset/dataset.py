@@ -2,7 +2,8 @@
 
 Layout (``DATASET_VERSION`` 1) under a root folder::
 
-    index.json                        {"format": "dexgrasp_grasp_dataset", "version": 1, "shards": [...]}
+    index.json                        {"format": "dexgrasp_grasp_dataset", "version": 1,
+                                       "configs": {tag: config}, "shards": [...]}
     <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 1), one row per grasp
     <hand>/<object>__seed<k>.json     the shard's metadata (what index.json lists)
     <hand>/<object>__seed<k>-<mode>.* the same for a grasp mode other than 'flexion' (e.g. 'scissor')
@@ -15,8 +16,9 @@ pre-filter), ``physics_validated``, and when validated ``valid``, ``displacement
 ``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``grasp_mode`` (absent: flexion),
 ``n_tried``, ``n_candidate_ok``, ``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU
 seconds of the synthesis), the synthesis config and its tag. ``index.json`` is rebuilt from the metadata
-files, so a crash between a shard and the index loses nothing. Files are written to a temporary name and
-renamed (atomic).
+files, so a crash between a shard and the index loses nothing; its entries are the metadata without the
+config, which is listed once per tag under ``configs`` (``index['configs'][shard['config_tag']]``).
+Files are written to a temporary name and renamed (atomic).
 """
 from dataclasses import dataclass
 from functools import lru_cache
@@ -94,15 +96,30 @@ def shard_done(root, hand: str, object_name: str, seed: int, grasp_mode: str = '
 
 
 def rebuild_index(root) -> dict:
-    """Collect every shard's metadata into ``index.json`` (atomic); return the index."""
+    """Collect every shard's metadata into ``index.json`` (atomic); return the index.
+
+    The configs go to ``configs`` once per tag and the entries one per line: repeating a config in each of
+    thousands of entries made the index as large as all the shards' metadata files together.
+    """
     root = Path(root)
-    shards = []
+    shards, configs = [], {}
     for meta_path in sorted(root.glob('*/*__seed*.json')):
-        if (root / json.loads(meta_path.read_text())['file']).exists():
-            shards.append(json.loads(meta_path.read_text()))
-    index = {'format': DATASET_FORMAT, 'version': DATASET_VERSION, 'shards': shards}
-    _atomic_write_bytes(root / INDEX_NAME, lambda p: p.write_text(json.dumps(index, indent=1)))
+        metadata = json.loads(meta_path.read_text())
+        if (root / metadata['file']).exists():
+            if 'config' in metadata:
+                configs[metadata.get('config_tag')] = metadata.pop('config')
+            shards.append(metadata)
+    index = {'format': DATASET_FORMAT, 'version': DATASET_VERSION, 'configs': configs, 'shards': shards}
+    _atomic_write_bytes(root / INDEX_NAME, lambda p: p.write_text(_index_text(index)))
     return index
+
+
+def _index_text(index: dict) -> str:
+    """Return the index as JSON with one shard per line (small, and diffs show the shards that changed)."""
+    lines = [f' {json.dumps(key)}: {json.dumps(value, sort_keys=True)},' for key, value in index.items()
+             if key != 'shards']
+    shards = ',\n'.join(f'  {json.dumps(shard, sort_keys=True)}' for shard in index['shards'])
+    return '{\n' + '\n'.join(lines) + '\n "shards": [\n' + shards + '\n ]\n}\n'
 
 
 def read_index(root) -> dict:
