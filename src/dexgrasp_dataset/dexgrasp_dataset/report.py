@@ -7,7 +7,9 @@ keeps (no deeper than ``MAX_TRAINING_PENETRATION_M``, distinct) and, per trainin
 missing to the target of 100, with the totals per hand and over all hands, and the yield and throughput of
 each grasp mode (HandSpec: flexion, the Robotiq-3F's scissor pinch) apart. Test objects are listed apart
 (reference only, never trained on). Reads ``index.json`` and the shards; writes ``<out>/report.md``,
-``<out>/<hand>_penetration.png`` and ``<out>/yield.png``.
+``<out>/<hand>_penetration.png``, ``<out>/yield.png`` and, per hand and grasp mode, a gallery
+``<out>/gallery/<hand>_<mode>.png``: the lowest-energy kept grasp on each of the four training objects with
+the most kept grasps.
 """
 import argparse
 from collections import defaultdict
@@ -55,6 +57,44 @@ def hand_summaries(root: Path) -> dict:
     for grasps in load_grasp_sets(root):
         summaries[grasps.hand]['objects'][grasps.object_name][2] += len(grasps)
     return summaries
+
+
+GALLERY_OBJECTS = 4
+
+
+def gallery_panels(root: Path) -> dict:
+    """Return {(hand, mode): [(GraspSet, index)]}: the best kept grasp on the fullest training objects."""
+    best, counts = {}, defaultdict(int)
+    for shard in read_index(root)['shards']:
+        if not shard.get('validated') or shard.get('split', 'train') != 'train':
+            continue
+        grasps = GraspSet.load(root / shard['file'])
+        kept = np.asarray(grasps.extras['valid'], dtype=bool)
+        kept &= np.asarray(grasps.extras['physics_penetration_m']) <= MAX_TRAINING_PENETRATION_M
+        if not kept.any():
+            continue
+        key = (shard['hand'], shard.get('grasp_mode', 'flexion'), shard['object'])
+        counts[key] += int(kept.sum())
+        i = int(np.flatnonzero(kept)[np.argmin(grasps.extras['energy'][kept])])
+        if key not in best or grasps.extras['energy'][i] < best[key][0].extras['energy'][best[key][1]]:
+            best[key] = (grasps, i)
+    panels = defaultdict(list)
+    for key in sorted(counts, key=lambda key: -counts[key]):
+        hand, mode, _ = key
+        if len(panels[hand, mode]) < GALLERY_OBJECTS:
+            panels[hand, mode].append(best[key])
+    return panels
+
+
+def _galleries(root: Path, out: Path) -> list:
+    """Write the per (hand, mode) galleries; return their Markdown image lines."""
+    from .gallery import render_panels
+    lines = []
+    for (hand, mode), panels in sorted(gallery_panels(root).items(),
+                                       key=lambda item: (hand_spec(item[0][0]).class_id, item[0][1])):
+        path = render_panels(panels, out / 'gallery' / f'{hand}_{mode}.png')
+        lines += [f'![{hand} {mode}](gallery/{path.name})', '']
+    return lines
 
 
 def _plots(summaries: dict, out: Path) -> None:
@@ -169,6 +209,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='dataset_report', description=__doc__.split('\n')[0])
     parser.add_argument('--root', type=Path, default=DEFAULT_ROOT)
     parser.add_argument('--out', type=Path, default=Path('src/dexgrasp_dataset/reports'))
+    parser.add_argument('--no-gallery', dest='gallery', action='store_false',
+                        help='skip the PNG galleries (about 20 s)')
     args = parser.parse_args(argv)
     summaries = hand_summaries(args.root)
     if not summaries:
@@ -176,7 +218,11 @@ def main(argv=None) -> int:
         return 1
     args.out.mkdir(parents=True, exist_ok=True)
     _plots(summaries, args.out)
-    (args.out / 'report.md').write_text(markdown(summaries, args.root) + '\n')
+    gallery = _galleries(args.root, args.out) if args.gallery else []
+    text = markdown(summaries, args.root)
+    if gallery:
+        text += '\n\n## Gallery (lowest-energy kept grasp per object)\n\n' + '\n'.join(gallery)
+    (args.out / 'report.md').write_text(text + '\n')
     print(f'wrote {args.out}/report.md')
     return 0
 

@@ -12,11 +12,18 @@ _MAX_FACES_PER_MESH = 400
 
 
 def _decimated_faces(mesh) -> np.ndarray:
-    triangles = mesh.vertices[mesh.faces]
-    if len(triangles) > _MAX_FACES_PER_MESH:  # keep renders fast: a subset of faces reads the same
-        step = int(np.ceil(len(triangles) / _MAX_FACES_PER_MESH))
-        triangles = triangles[::step]
-    return triangles
+    """Return the triangles (F, 3, 3) of a mesh simplified to at most _MAX_FACES_PER_MESH (fast renders).
+
+    Quadric decimation (Open3D) keeps a closed surface; keeping every k-th face of a scanned 16k-face
+    mesh left scattered specks in which a lemon or a palm could not be seen.
+    """
+    if len(mesh.faces) <= _MAX_FACES_PER_MESH:
+        return mesh.vertices[mesh.faces]
+    import open3d as o3d
+    simplified = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, float)),
+                                           o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)))
+    simplified = simplified.simplify_quadric_decimation(target_number_of_triangles=_MAX_FACES_PER_MESH)
+    return np.asarray(simplified.vertices)[np.asarray(simplified.triangles)]
 
 
 def set_equal_axes(ax, points: np.ndarray) -> None:
@@ -28,14 +35,24 @@ def set_equal_axes(ax, points: np.ndarray) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
+def _box_distance(points: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """Distance of points (N, 3) to an axis-aligned box ``bounds`` (2, 3); 0 inside."""
+    return np.linalg.norm(np.maximum(0.0, np.maximum(bounds[0] - points, points - bounds[1])), axis=-1)
+
+
 def draw_hand(ax, hand_model, config, object_mesh=None, object_points=None, title=None, show_points=True,
-              highlight=None) -> None:
+              highlight=None, near_object_m=None) -> None:
     """Draw one configuration (1, 6 + dof) of a hand on a 3-D axis, with an optional object.
 
-    ``highlight`` (M, 3) marks extra points (e.g. a contact region) in black.
+    ``highlight`` (M, 3) marks extra points (e.g. a contact region) in black. With ``near_object_m`` and an
+    object mesh, links farther than that from the object's bounding box are left out (ShadowHand's
+    forearm would otherwise shrink the grasp to a corner of the picture).
     """
     extent_points = []
     for mesh, label in hand_model.posed_meshes(config):
+        if near_object_m is not None and object_mesh is not None:
+            if _box_distance(mesh.vertices, object_mesh.bounds).min() > near_object_m:
+                continue
         faces = _decimated_faces(mesh)
         ax.add_collection3d(Poly3DCollection(faces, facecolor=FINGER_COLOURS[label], alpha=0.25,
                                              edgecolor='none'))
