@@ -9,7 +9,7 @@ from dexgrasp_hands.grasp_set import GraspSet
 
 from dexgrasp_dataset import cli
 from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
-    read_index, rebuild_index, shard_done, write_shard
+    pair_counts, read_index, rebuild_index, shard_done, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
 from dexgrasp_dataset.validation import validate
 
@@ -140,3 +140,27 @@ def test_scissor_shards_sit_beside_flexion_shards(tmp_path, capsys):
     assert shard['file'] == 'robotiq_3finger/contactdb+cube_small__seed0-scissor.npz'
     assert cli.main(['--mode', 'scissor', '--hands', 'allegro', '--out', str(tmp_path)]) == 2
     assert "allegro lack it; hands with it: ['robotiq_3finger']" in capsys.readouterr().err
+
+
+def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys):
+    full = _all_valid(_random_grasps('ezgripper', n=4, seed=1))
+    write_shard(tmp_path, full, dict(_metadata(full, True), n_valid=4))
+    starved = validate(_random_grasps('barrett', n=4, seed=2), 'contactdb+cube_small',
+                       validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
+                           'valid': np.array([1, 0, 0, 0], bool), 'displacement_m': np.zeros((4, 6))}))
+    write_shard(tmp_path, starved, dict(_metadata(starved, True), n_valid=1, n_tried=100))
+    rebuild_index(tmp_path)
+    counts = pair_counts(tmp_path)
+    assert counts['ezgripper', 'contactdb+cube_small'].kept == 4
+    assert counts['barrett', 'contactdb+cube_small'].yield_of('flexion') == (1, 100)
+    assert counts['barrett', 'contactdb+cube_small'].yield_of('scissor') == (0, 0)
+    args = ['--hands', 'ezgripper', 'barrett', '--objects', 'contactdb+cube_small', '--seeds', '1',
+            '--batch-size', '2', '--steps', '2', '--out', str(tmp_path)]
+    assert cli.main(args + ['--fill-to', '4', '--min-yield', '0.02']) == 0
+    err = capsys.readouterr().err
+    assert 'left out 1 pairs holding 4 kept grasps: ezgripper/contactdb+cube_small (4)' in err
+    assert 'below 0.02 valid per flexion candidate: barrett/contactdb+cube_small (1/100)' in err
+    assert '0 shards to make' in err
+    assert cli.main(args + ['--fill-to', '5']) == 0                   # ezgripper not full, barrett judged not
+    assert '2 shards to make' in capsys.readouterr().err
+    assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 1)

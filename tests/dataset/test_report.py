@@ -44,3 +44,19 @@ def test_report_splits_yield_by_grasp_mode(tmp_path):
     text = report.markdown(report.hand_summaries(root), root)
     assert '| Robotiq-3F | flexion | 1 | 4 | 25.0 | 200 |' in text
     assert '| Robotiq-3F | scissor | 4 | 4 | 100.0 | 800 |' in text
+
+
+def test_report_names_the_pairs_more_seeds_will_not_fill(tmp_path):
+    root = tmp_path / 'data'
+    for seed, (hand, n_valid) in enumerate([('barrett', 1), ('allegro', 30)]):
+        grasps = _random_grasps(hand, n=4, seed=seed)
+        grasps.extras.update(valid=np.arange(4) < min(n_valid, 4), physics_penetration_m=np.zeros(4),
+                             physics_validated=np.ones(4, dtype=bool))
+        write_shard(root, grasps, {'hand': hand, 'object': grasps.object_name, 'split': 'train', 'seed': seed,
+                                   'n_tried': 100, 'n_valid': n_valid, 'validated': True, 'seconds': 18.0})
+    rebuild_index(root)
+    summaries = report.hand_summaries(root)
+    assert report.starved_pairs(summaries) == [('barrett', 'contactdb+cube_small', {'flexion': (1, 100)})]
+    assert ('Starved training pairs (1): short of 100 and, in every grasp mode tried, fewer than 2 % of at '
+            'least 64 candidates valid; more seeds will not fill them: barrett/contactdb+cube_small '
+            '(flexion 1/100)') in report.markdown(summaries, root)

@@ -9,6 +9,12 @@ Shards already on disk are skipped; every shard is written atomically and index.
 each, so an interrupted run continues where it stopped. ``--seeds`` adds further shards per pair.
 ``--mode scissor`` synthesizes scissor grasps (Robotiq-3F: small objects pinched between fingers B and C)
 into their own shards; without ``--hands`` it takes the hands that have the mode.
+
+To fill the dataset towards a target, ``--fill-to 100`` leaves out the pairs that already hold 100 grasps
+training keeps, and ``--min-yield 0.02`` the pairs whose candidates in this mode came out valid less than
+2 % of the time over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those)::
+
+    synthesize_grasps --objects train --seeds 12 --fill-to 100 --min-yield 0.02 --workers 2
 """
 import argparse
 from functools import partial
@@ -22,7 +28,8 @@ from dexgrasp_hands.hand_specs import GRASP_MODES, HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
 from .config import SynthesisConfig
-from .dataset import DEFAULT_ROOT, rebuild_index, shard_done, shard_stem, write_shard
+from .dataset import DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, shard_stem, \
+    STARVED_AFTER_TRIED, write_shard
 
 
 def _objects(names: list) -> list:
@@ -90,6 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
+    parser.add_argument('--fill-to', type=int, metavar='N',
+                        help='leave out pairs that already hold N grasps training keeps')
+    parser.add_argument('--min-yield', type=float, metavar='F',
+                        help=f'leave out pairs whose valid/tried in this mode is below F after '
+                             f'{STARVED_AFTER_TRIED} or more tries')
     return parser
 
 
@@ -103,9 +115,9 @@ def main(argv=None) -> int:
         print(error, file=sys.stderr)
         return 2
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
+    pairs = _pairs_to_fill(_objects(args.objects), hands, args)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
-    jobs = [(hand, obj, seed, config, args.out, args.gallery)
-            for obj in _objects(args.objects) for hand in hands for seed in args.seeds
+    jobs = [(hand, obj, seed, config, args.out, args.gallery) for obj, hand in pairs for seed in args.seeds
             if not shard_done(args.out, hand, obj, seed, args.mode)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
@@ -121,6 +133,29 @@ def main(argv=None) -> int:
     rebuild_index(args.out)
     print(f'done in {time.perf_counter() - started:.0f} s', file=sys.stderr)
     return 0
+
+
+def _pairs_to_fill(objects: list, hands: list, args) -> list:
+    """Return the (object, hand) pairs to run, leaving out (and naming) full and starved ones."""
+    pairs = [(obj, hand) for obj in objects for hand in hands]
+    if args.fill_to is None and args.min_yield is None:
+        return pairs
+    counts = pair_counts(args.out)
+    full, starved, chosen = [], [], []
+    for obj, hand in pairs:
+        count = counts.get((hand, obj), PairCount())
+        if args.fill_to is not None and count.kept >= args.fill_to:
+            full.append(f'{hand}/{obj} ({count.kept})')
+        elif args.min_yield is not None and count.starved(args.mode, args.min_yield):
+            valid, tried = count.yield_of(args.mode)
+            starved.append(f'{hand}/{obj} ({valid}/{tried})')
+        else:
+            chosen.append((obj, hand))
+    for what, names in ((f'holding {args.fill_to} kept grasps', full),
+                        (f'below {args.min_yield} valid per {args.mode} candidate', starved)):
+        if names:
+            print(f'left out {len(names)} pairs {what}: {", ".join(names)}', file=sys.stderr)
+    return chosen
 
 
 def _report(bar, metadata: dict, out) -> None:

@@ -20,7 +20,8 @@ files, so a crash between a shard and the index loses nothing; its entries are t
 config, which is listed once per tag under ``configs`` (``index['configs'][shard['config_tag']]``).
 Files are written to a temporary name and renamed (atomic).
 """
-from dataclasses import dataclass
+from collections import defaultdict
+from dataclasses import dataclass, field
 from functools import lru_cache
 import json
 import math
@@ -217,6 +218,49 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
         earlier.append(grasps)
         sets.append(grasps)
     return sets
+
+
+STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode before its yield is judged
+
+
+@dataclass
+class PairCount:
+    """What the dataset holds for one (hand, object) pair.
+
+    ``kept``: the grasps training keeps; ``modes``: per grasp mode the physics-valid grasps and the
+    candidates tried (validated shards only).
+    """
+
+    kept: int = 0
+    modes: dict = field(default_factory=dict)     # {grasp mode: [valid, tried]}
+
+    def yield_of(self, grasp_mode: str) -> tuple:
+        """Return (valid, tried) of ``grasp_mode`` ((0, 0) where none was tried)."""
+        return tuple(self.modes.get(grasp_mode, (0, 0)))
+
+    def starved(self, grasp_mode: str, min_yield: float) -> bool:
+        """Return True when ``grasp_mode`` was tried often enough and is valid less than ``min_yield``."""
+        valid, tried = self.yield_of(grasp_mode)
+        return tried >= STARVED_AFTER_TRIED and valid < min_yield * tried
+
+
+def pair_counts(root) -> dict:
+    """Return {(hand, object): PairCount} over the validated shards under ``root`` (empty: no index).
+
+    ``kept`` counts as training loads (``load_grasp_sets``: valid, under the penetration cap, distinct).
+    """
+    if not (Path(root) / INDEX_NAME).exists():
+        return {}
+    counts = defaultdict(PairCount)
+    for shard in read_index(root)['shards']:
+        if shard.get('validated'):
+            mode = counts[shard['hand'], shard['object']].modes.setdefault(shard.get('grasp_mode', 'flexion'),
+                                                                           [0, 0])
+            mode[0] += int(shard['n_valid'])
+            mode[1] += int(shard['n_tried'])
+    for grasps in load_grasp_sets(root):
+        counts[grasps.hand, grasps.object_name].kept += len(grasps)
+    return dict(counts)
 
 
 def _kept(grasps: GraspSet, validated: bool, max_penetration_m: float | None) -> np.ndarray:

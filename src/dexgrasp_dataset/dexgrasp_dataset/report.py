@@ -21,10 +21,11 @@ import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, load_grasp_sets, MAX_TRAINING_PENETRATION_M, \
-    read_index
+from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, MAX_TRAINING_PENETRATION_M, \
+    pair_counts, read_index, STARVED_AFTER_TRIED
 
 TARGET_PER_PAIR = 100
+STARVED_YIELD = 0.02      # scripts/fill_dataset.sh's --min-yield for flexion grasps
 
 
 def hand_summaries(root: Path) -> dict:
@@ -35,7 +36,7 @@ def hand_summaries(root: Path) -> dict:
     """
     summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0, 0]), 'split': {}, 'seconds': 0.0,
                                      'theta': [], 'penetration_m': [],
-                                     'modes': defaultdict(lambda: [0, 0, 0.0])})
+                                     'modes': defaultdict(lambda: [0, 0, 0.0]), 'pair_counts': {}})
     for shard in read_index(root)['shards']:
         if not shard.get('validated'):
             continue
@@ -54,9 +55,24 @@ def hand_summaries(root: Path) -> dict:
         summary['theta'].append(grasps.theta[valid])
         depth = np.asarray(grasps.extras.get('physics_penetration_m', grasps.extras.get('penetration_m')))
         summary['penetration_m'].append(depth[valid])
-    for grasps in load_grasp_sets(root):
-        summaries[grasps.hand]['objects'][grasps.object_name][2] += len(grasps)
+    for (hand, name), count in pair_counts(root).items():
+        summaries[hand]['objects'][name][2] = count.kept
+        summaries[hand]['pair_counts'][name] = count
     return summaries
+
+
+def starved_pairs(summaries: dict, min_yield: float = STARVED_YIELD) -> list:
+    """Return [(hand, object, {mode: (valid, tried)})]: the training pairs that seeds will not fill.
+
+    They are short of the target and every grasp mode tried on them is starved (``PairCount.starved``).
+    """
+    starved = []
+    for hand in [h for h in HAND_NAMES if h in summaries]:
+        for name, count in sorted(summaries[hand]['pair_counts'].items()):
+            if (summaries[hand]['split'].get(name) == 'train' and count.kept < TARGET_PER_PAIR and count.modes
+                    and all(count.starved(mode, min_yield) for mode in count.modes)):
+                starved.append((hand, name, {mode: count.yield_of(mode) for mode in sorted(count.modes)}))
+    return starved
 
 
 GALLERY_OBJECTS = 4
@@ -179,7 +195,8 @@ def markdown(summaries: dict, root: Path) -> str:
     lines += ['', f'All hands: {progress["kept"]} kept grasps on training objects, '
               f'{progress["missing"]} missing to {TARGET_PER_PAIR} per (hand, training object) pair; '
               f'the fullest pair has {most} '
-              f'({most_hand}, {most_object}).', '', '![yield](yield.png)', '']
+              f'({most_hand}, {most_object}).', '']
+    lines += [_starved_line(starved_pairs(summaries)), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
     for hand in [h for h in HAND_NAMES if h in summaries]:
         lines += [f'## {hand_spec(hand).display_name}', '',
@@ -192,6 +209,16 @@ def markdown(summaries: dict, root: Path) -> str:
             lines.append(f'| {name} | {split[name]} | {valid} | {kept} | {tried} | {missing} |')
         lines += ['', f'![penetration]({hand}_penetration.png)', '']
     return '\n'.join(lines)
+
+
+def _starved_line(starved: list) -> str:
+    names = []
+    for hand, name, modes in starved:
+        tries = ', '.join(f'{mode} {valid}/{tried}' for mode, (valid, tried) in modes.items())
+        names.append(f'{hand}/{name} ({tries})')
+    return (f'Starved training pairs ({len(starved)}): short of {TARGET_PER_PAIR} and, in every grasp mode '
+            f'tried, fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates '
+            'valid; more seeds will not fill them' + (': ' + ', '.join(names) if names else '.'))
 
 
 def _mode_table(summaries: dict) -> list:

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# fill_dataset.sh SEED [SEED ...]: extend the grasp dataset towards 100 kept grasps per (hand, training
+# object) pair, one seed at a time for every pair (so all pairs gain before any gets more seeds).
+# Per seed: Robotiq-3F scissor grasps first (the cheapest valid grasps of that hand), then flexion grasps for
+# all five hands. Pairs that already hold 100 are left out, and so are pairs whose candidates in that mode
+# came out valid too rarely (--min-yield, judged after 64 tries). Resumable: finished shards are skipped.
+#
+# Env: WORKERS (default 2), OUT (default src/dexgrasp_dataset/data), INSTALL (default install/: a copy of
+# the colcon install to run from, so that rebuilding the workspace does not change a long run's code).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ $# -lt 1 ]; then
+  echo "usage: scripts/fill_dataset.sh SEED [SEED ...]" >&2
+  exit 2
+fi
+workers="${WORKERS:-2}"
+out="${OUT:-src/dexgrasp_dataset/data}"
+install="$(cd "${INSTALL:-install}" && pwd)"
+set +u                                  # colcon's setup.sh reads unset variables
+source scripts/env.sh --no-install
+COLCON_CURRENT_PREFIX="$install" . "$install/setup.sh"
+set -u
+synthesize="$install/dexgrasp_dataset/lib/dexgrasp_dataset/synthesize_grasps"   # colcon isolated layout
+for seed in "$@"; do
+  echo "[fill_dataset] seed $seed: scissor (Robotiq-3F), then flexion (all hands)" >&2
+  OMP_NUM_THREADS=1 "$synthesize" --mode scissor --objects train --seeds "$seed" --batch-size 16 --steps 500 \
+    --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out"
+  OMP_NUM_THREADS=1 "$synthesize" --objects train --seeds "$seed" --batch-size 16 --steps 500 \
+    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out"
+done
