@@ -148,7 +148,7 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     starved = validate(_random_grasps('barrett', n=4, seed=2), 'contactdb+cube_small',
                        validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
                            'valid': np.array([1, 0, 0, 0], bool), 'displacement_m': np.zeros((4, 6))}))
-    write_shard(tmp_path, starved, dict(_metadata(starved, True), n_valid=1, n_tried=100))
+    write_shard(tmp_path, starved, dict(_metadata(starved, True), n_valid=1, n_tried=100))   # 1 kept
     rebuild_index(tmp_path)
     counts = pair_counts(tmp_path)
     assert counts['ezgripper', 'contactdb+cube_small'].kept == 4
@@ -159,7 +159,7 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     assert cli.main(args + ['--fill-to', '4', '--min-yield', '0.02']) == 0
     err = capsys.readouterr().err
     assert 'left out 1 pairs holding 4 kept grasps: ezgripper/contactdb+cube_small (4)' in err
-    assert 'below 0.02 valid per flexion candidate: barrett/contactdb+cube_small (1/100)' in err
+    assert 'below 0.02 kept per flexion candidate: barrett/contactdb+cube_small (1/100)' in err
     assert '0 shards to make' in err
     assert cli.main(args + ['--fill-to', '5']) == 0                   # ezgripper not full, barrett judged not
     assert '2 shards to make' in capsys.readouterr().err

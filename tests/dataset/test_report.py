@@ -48,15 +48,19 @@ def test_report_splits_yield_by_grasp_mode(tmp_path):
 
 def test_report_names_the_pairs_more_seeds_will_not_fill(tmp_path):
     root = tmp_path / 'data'
-    for seed, (hand, n_valid) in enumerate([('barrett', 1), ('allegro', 30)]):
+    # barrett keeps 1 of 100, shadowhand none (all 4 valid grasps too deep), allegro 4 of 100: enough.
+    for seed, (hand, n_valid, depth_m) in enumerate([('barrett', 1, 0.0), ('shadowhand', 4, 0.02),
+                                                     ('allegro', 4, 0.0)]):
         grasps = _random_grasps(hand, n=4, seed=seed)
-        grasps.extras.update(valid=np.arange(4) < min(n_valid, 4), physics_penetration_m=np.zeros(4),
+        grasps.extras.update(valid=np.arange(4) < n_valid, physics_penetration_m=np.full(4, depth_m),
                              physics_validated=np.ones(4, dtype=bool))
         write_shard(root, grasps, {'hand': hand, 'object': grasps.object_name, 'split': 'train', 'seed': seed,
                                    'n_tried': 100, 'n_valid': n_valid, 'validated': True, 'seconds': 18.0})
     rebuild_index(root)
     summaries = report.hand_summaries(root)
-    assert report.starved_pairs(summaries) == [('barrett', 'contactdb+cube_small', {'flexion': (1, 100)})]
-    assert ('Starved training pairs (1): short of 100 and, in every grasp mode tried, fewer than 2 % of at '
-            'least 64 candidates valid; more seeds will not fill them: barrett/contactdb+cube_small '
-            '(flexion 1/100)') in report.markdown(summaries, root)
+    assert report.starved_pairs(summaries) == [('barrett', 'contactdb+cube_small', {'flexion': (1, 100)}),
+                                               ('shadowhand', 'contactdb+cube_small', {'flexion': (0, 100)})]
+    text = report.markdown(summaries, root)
+    assert ('Starved training pairs (2): short of 100 and, in every grasp mode tried, fewer than 2 % of at '
+            'least 64 candidates kept; more seeds will not fill them: barrett/contactdb+cube_small '
+            '(flexion 1/100), shadowhand/contactdb+cube_small (flexion 0/100)') in text

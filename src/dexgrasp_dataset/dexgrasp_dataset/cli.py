@@ -11,8 +11,8 @@ each, so an interrupted run continues where it stopped. ``--seeds`` adds further
 into their own shards; without ``--hands`` it takes the hands that have the mode.
 
 To fill the dataset towards a target, ``--fill-to 100`` leaves out the pairs that already hold 100 grasps
-training keeps, and ``--min-yield 0.02`` the pairs whose candidates in this mode came out valid less than
-2 % of the time over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those)::
+training keeps, and ``--min-yield 0.02`` the pairs where fewer than 2 % of this mode's candidates became
+kept grasps over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those)::
 
     synthesize_grasps --objects train --seeds 12 --fill-to 100 --min-yield 0.02 --workers 2
 """
@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--fill-to', type=int, metavar='N',
                         help='leave out pairs that already hold N grasps training keeps')
     parser.add_argument('--min-yield', type=float, metavar='F',
-                        help=f'leave out pairs whose valid/tried in this mode is below F after '
+                        help=f'leave out pairs whose kept/tried in this mode is below F after '
                              f'{STARVED_AFTER_TRIED} or more tries')
     return parser
 
@@ -147,12 +147,12 @@ def _pairs_to_fill(objects: list, hands: list, args) -> list:
         if args.fill_to is not None and count.kept >= args.fill_to:
             full.append(f'{hand}/{obj} ({count.kept})')
         elif args.min_yield is not None and count.starved(args.mode, args.min_yield):
-            valid, tried = count.yield_of(args.mode)
-            starved.append(f'{hand}/{obj} ({valid}/{tried})')
+            kept, tried = count.yield_of(args.mode)
+            starved.append(f'{hand}/{obj} ({kept}/{tried})')
         else:
             chosen.append((obj, hand))
     for what, names in ((f'holding {args.fill_to} kept grasps', full),
-                        (f'below {args.min_yield} valid per {args.mode} candidate', starved)):
+                        (f'below {args.min_yield} kept per {args.mode} candidate', starved)):
         if names:
             print(f'left out {len(names)} pairs {what}: {", ".join(names)}', file=sys.stderr)
     return chosen

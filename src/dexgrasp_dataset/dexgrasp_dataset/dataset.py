@@ -197,9 +197,15 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
     keep their ``candidate_ok`` grasps (for development only). With ``distinct`` a grasp that repeats an
     earlier one of the same hand and object (``DISTINCT_TOLERANCE``, shards in index order) is left out.
     """
+    return [grasps for _, grasps in _kept_shards(root, hands, objects, split, include_unvalidated,
+                                                 max_penetration_m, distinct)]
+
+
+def _kept_shards(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
+                 max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M, distinct: bool = True):
+    """Yield (index entry, GraspSet cut to what training keeps) per matching shard (``load_grasp_sets``)."""
     index = read_index(root)
     hands = None if hands is None else {hand_spec(hand).name for hand in hands}
-    sets = []
     kept_of_pair = {}
     for shard in index['shards']:
         if hands is not None and shard['hand'] not in hands:
@@ -216,8 +222,7 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
         if distinct:
             grasps = grasps.subset(distinct_mask(grasps, earlier))
         earlier.append(grasps)
-        sets.append(grasps)
-    return sets
+        yield shard, grasps
 
 
 STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode before its yield is judged
@@ -227,39 +232,39 @@ STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode before its y
 class PairCount:
     """What the dataset holds for one (hand, object) pair.
 
-    ``kept``: the grasps training keeps; ``modes``: per grasp mode the physics-valid grasps and the
-    candidates tried (validated shards only).
+    ``kept``: the grasps training keeps; ``modes``: per grasp mode the grasps kept and the candidates tried
+    (validated shards only). A mode's yield counts kept grasps, not valid ones: a grasp that holds but sinks
+    2 cm into the object does not fill the pair.
     """
 
     kept: int = 0
-    modes: dict = field(default_factory=dict)     # {grasp mode: [valid, tried]}
+    modes: dict = field(default_factory=dict)     # {grasp mode: [kept, tried]}
 
     def yield_of(self, grasp_mode: str) -> tuple:
-        """Return (valid, tried) of ``grasp_mode`` ((0, 0) where none was tried)."""
+        """Return (kept, tried) of ``grasp_mode`` ((0, 0) where none was tried)."""
         return tuple(self.modes.get(grasp_mode, (0, 0)))
 
     def starved(self, grasp_mode: str, min_yield: float) -> bool:
-        """Return True when ``grasp_mode`` was tried often enough and is valid less than ``min_yield``."""
-        valid, tried = self.yield_of(grasp_mode)
-        return tried >= STARVED_AFTER_TRIED and valid < min_yield * tried
+        """Return True when ``grasp_mode`` was tried often enough and kept less than ``min_yield`` of it."""
+        kept, tried = self.yield_of(grasp_mode)
+        return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
 
 
 def pair_counts(root) -> dict:
     """Return {(hand, object): PairCount} over the validated shards under ``root`` (empty: no index).
 
-    ``kept`` counts as training loads (``load_grasp_sets``: valid, under the penetration cap, distinct).
+    Kept grasps are counted as training loads them (``load_grasp_sets``: valid, under the penetration cap,
+    distinct).
     """
     if not (Path(root) / INDEX_NAME).exists():
         return {}
     counts = defaultdict(PairCount)
-    for shard in read_index(root)['shards']:
-        if shard.get('validated'):
-            mode = counts[shard['hand'], shard['object']].modes.setdefault(shard.get('grasp_mode', 'flexion'),
-                                                                           [0, 0])
-            mode[0] += int(shard['n_valid'])
-            mode[1] += int(shard['n_tried'])
-    for grasps in load_grasp_sets(root):
-        counts[grasps.hand, grasps.object_name].kept += len(grasps)
+    for shard, grasps in _kept_shards(root):
+        count = counts[shard['hand'], shard['object']]
+        mode = count.modes.setdefault(shard.get('grasp_mode', 'flexion'), [0, 0])
+        mode[0] += len(grasps)
+        mode[1] += int(shard['n_tried'])
+        count.kept += len(grasps)
     return dict(counts)
 
 

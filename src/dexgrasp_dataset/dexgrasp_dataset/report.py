@@ -62,7 +62,7 @@ def hand_summaries(root: Path) -> dict:
 
 
 def starved_pairs(summaries: dict, min_yield: float = STARVED_YIELD) -> list:
-    """Return [(hand, object, {mode: (valid, tried)})]: the training pairs that seeds will not fill.
+    """Return [(hand, object, {mode: (kept, tried)})]: the training pairs that seeds will not fill.
 
     They are short of the target and every grasp mode tried on them is starved (``PairCount.starved``).
     """
@@ -214,11 +214,11 @@ def markdown(summaries: dict, root: Path) -> str:
 def _starved_line(starved: list) -> str:
     names = []
     for hand, name, modes in starved:
-        tries = ', '.join(f'{mode} {valid}/{tried}' for mode, (valid, tried) in modes.items())
+        tries = ', '.join(f'{mode} {kept}/{tried}' for mode, (kept, tried) in modes.items())
         names.append(f'{hand}/{name} ({tries})')
     return (f'Starved training pairs ({len(starved)}): short of {TARGET_PER_PAIR} and, in every grasp mode '
             f'tried, fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates '
-            'valid; more seeds will not fill them' + (': ' + ', '.join(names) if names else '.'))
+            'kept; more seeds will not fill them' + (': ' + ', '.join(names) if names else '.'))
 
 
 def _mode_table(summaries: dict) -> list:
