@@ -137,6 +137,10 @@ def test_scissor_shards_sit_beside_flexion_shards(tmp_path, capsys):
     shard = read_index(tmp_path)['shards'][0]
     assert shard['grasp_mode'] == 'scissor'
     assert read_index(tmp_path)['configs'][shard['config_tag']]['grasp_mode'] == 'scissor'
+    metadata_path = tmp_path / 'robotiq_3finger' / 'contactdb+cube_small__seed0-scissor.json'
+    assert 'config' not in json.loads(metadata_path.read_text())   # written once per tag, beside the index
+    config_path = tmp_path / 'configs' / f'{shard["config_tag"]}.json'
+    assert json.loads(config_path.read_text())['grasp_mode'] == 'scissor'
     assert shard['file'] == 'robotiq_3finger/contactdb+cube_small__seed0-scissor.npz'
     assert cli.main(['--mode', 'scissor', '--hands', 'allegro', '--out', str(tmp_path)]) == 2
     assert "allegro lack it; hands with it: ['robotiq_3finger']" in capsys.readouterr().err
@@ -164,3 +168,15 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     assert cli.main(args + ['--fill-to', '5']) == 0                   # ezgripper not full, barrett judged not
     assert '2 shards to make' in capsys.readouterr().err
     assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 1)
+
+
+def test_index_reads_configs_written_inline_by_older_shards(tmp_path):
+    grasps = _all_valid(_random_grasps(n=2))
+    write_shard(tmp_path, grasps, dict(_metadata(grasps, True), n_valid=2, config_tag='abc', config={'k': 1}))
+    assert (tmp_path / 'configs' / 'abc.json').exists()
+    legacy = dict(_metadata(grasps, True), seed=1, n_valid=2, config_tag='old', config={'k': 2})
+    write_shard(tmp_path, grasps, legacy)
+    path = tmp_path / 'allegro' / 'contactdb+cube_small__seed1.json'          # as older code wrote it
+    path.write_text(json.dumps(dict(json.loads(path.read_text()), config={'k': 2})))
+    (tmp_path / 'configs' / 'old.json').unlink()
+    assert rebuild_index(tmp_path)['configs'] == {'abc': {'k': 1}, 'old': {'k': 2}}

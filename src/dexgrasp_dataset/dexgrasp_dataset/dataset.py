@@ -6,6 +6,7 @@ Layout (``DATASET_VERSION`` 1) under a root folder::
                                        "configs": {tag: config}, "shards": [...]}
     <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 1), one row per grasp
     <hand>/<object>__seed<k>.json     the shard's metadata (what index.json lists)
+    configs/<tag>.json                the synthesis config of the shards with that ``config_tag``
     <hand>/<object>__seed<k>-<mode>.* the same for a grasp mode other than 'flexion' (e.g. 'scissor')
 
 Per grasp (GraspSet arrays): ``rotation`` (3, 3) and ``translation`` (3,) of the hand base in the object
@@ -15,9 +16,10 @@ frame (metres), ``theta`` (dof,) in ``HandModel.joint_names`` order, and extras:
 pre-filter), ``physics_validated``, and when validated ``valid``, ``displacement_m`` (6,) and
 ``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``grasp_mode`` (absent: flexion),
 ``n_tried``, ``n_candidate_ok``, ``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU
-seconds of the synthesis), the synthesis config and its tag. ``index.json`` is rebuilt from the metadata
-files, so a crash between a shard and the index loses nothing; its entries are the metadata without the
-config, which is listed once per tag under ``configs`` (``index['configs'][shard['config_tag']]``).
+seconds of the synthesis) and the tag of its synthesis config, which is written once per tag to
+``configs/<tag>.json`` (older shards carry it inline as ``config``). ``index.json`` is rebuilt from the
+metadata and config files, so a crash between a shard and the index loses nothing; it lists each config once
+under ``configs`` (``index['configs'][shard['config_tag']]``).
 Files are written to a temporary name and renamed (atomic).
 """
 from collections import defaultdict
@@ -38,6 +40,7 @@ from dexgrasp_hands.hand_specs import hand_spec, POSE_DIM
 DATASET_FORMAT = 'dexgrasp_grasp_dataset'
 DATASET_VERSION = 1
 INDEX_NAME = 'index.json'
+CONFIGS_DIR = 'configs'       # <root>/configs/<tag>.json: each synthesis config once
 DEFAULT_ROOT = Path('src/dexgrasp_dataset/data')   # the committed dataset, relative to the repository
 # Valid grasps deeper in the object than this are left out of training: the physics test alone accepts
 # grasps sunk 2 cm into an object (Barrett's thick links), and a model trained on them learns to penetrate.
@@ -86,8 +89,18 @@ def write_shard(root, grasps: GraspSet, metadata: dict) -> Path:
     npz_path = root / f'{stem}.npz'
     _atomic_write_bytes(npz_path, grasps.save)
     metadata = dict(metadata, file=f'{stem}.npz', dataset_version=DATASET_VERSION)
-    _atomic_write_bytes(root / f'{stem}.json', lambda p: p.write_text(json.dumps(metadata, indent=1)))
+    if 'config' in metadata and metadata.get('config_tag'):
+        _write_config(root, metadata['config_tag'], metadata.pop('config'))
+    _atomic_write_bytes(root / f'{stem}.json', lambda p: p.write_text(json.dumps(metadata, sort_keys=True)))
     return npz_path
+
+
+def _write_config(root: Path, tag: str, config: dict) -> None:
+    """Write a synthesis config once per tag (``configs/<tag>.json``), not into every shard's metadata."""
+    path = root / CONFIGS_DIR / f'{tag}.json'
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write_bytes(path, lambda p: p.write_text(json.dumps(config, indent=1, sort_keys=True)))
 
 
 def shard_done(root, hand: str, object_name: str, seed: int, grasp_mode: str = 'flexion') -> bool:
@@ -103,7 +116,9 @@ def rebuild_index(root) -> dict:
     thousands of entries made the index as large as all the shards' metadata files together.
     """
     root = Path(root)
-    shards, configs = [], {}
+    shards = []
+    configs = {path.stem: json.loads(path.read_text())                # '[!.]': not a temporary being written
+               for path in sorted((root / CONFIGS_DIR).glob('[!.]*.json'))}
     for meta_path in sorted(root.glob('*/*__seed*.json')):
         metadata = json.loads(meta_path.read_text())
         if (root / metadata['file']).exists():
