@@ -107,7 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Run the synthesis for every (hand, object, seed) shard not yet on disk."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.fill_to is not None and args.fill_to < 1:
+        parser.error(f'--fill-to {args.fill_to}: give a target of at least 1 kept grasp per pair')
+    if args.min_yield is not None and not 0.0 < args.min_yield <= 1.0:
+        parser.error(f'--min-yield {args.min_yield}: give a fraction of the candidates, in (0, 1]')
     from tqdm import tqdm
     try:
         hands = _hands(args.hands, args.mode)
