@@ -212,13 +212,13 @@ def load_grasp_sets(root, hands=None, objects=None, split=None, include_unvalida
     keep their ``candidate_ok`` grasps (for development only). With ``distinct`` a grasp that repeats an
     earlier one of the same hand and object (``DISTINCT_TOLERANCE``, shards in index order) is left out.
     """
-    return [grasps for _, grasps in _kept_shards(root, hands, objects, split, include_unvalidated,
-                                                 max_penetration_m, distinct)]
+    return [grasps for _, grasps in kept_shards(root, hands, objects, split, include_unvalidated,
+                                                max_penetration_m, distinct)]
 
 
-def _kept_shards(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
-                 max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M, distinct: bool = True):
-    """Yield (index entry, GraspSet cut to what training keeps) per matching shard (``load_grasp_sets``)."""
+def kept_shards(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
+                max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M, distinct: bool = True):
+    """Yield (index entry, GraspSet cut to what training keeps) per matching shard, as ``load_grasp_sets``."""
     index = read_index(root)
     hands = None if hands is None else {hand_spec(hand).name for hand in hands}
     kept_of_pair = {}
@@ -274,7 +274,7 @@ def pair_counts(root) -> dict:
     if not (Path(root) / INDEX_NAME).exists():
         return {}
     counts = defaultdict(PairCount)
-    for shard, grasps in _kept_shards(root):
+    for shard, grasps in kept_shards(root):
         count = counts[shard['hand'], shard['object']]
         mode = count.modes.setdefault(shard.get('grasp_mode', 'flexion'), [0, 0])
         mode[0] += len(grasps)

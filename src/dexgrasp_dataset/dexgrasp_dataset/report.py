@@ -21,7 +21,7 @@ import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, MAX_TRAINING_PENETRATION_M, \
+from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, kept_shards, MAX_TRAINING_PENETRATION_M, \
     pair_counts, read_index, STARVED_AFTER_TRIED
 
 TARGET_PER_PAIR = 100
@@ -81,17 +81,12 @@ GALLERY_OBJECTS = 4
 def gallery_panels(root: Path) -> dict:
     """Return {(hand, mode): [(GraspSet, index)]}: the best kept grasp on the fullest training objects."""
     best, counts = {}, defaultdict(int)
-    for shard in read_index(root)['shards']:
-        if not shard.get('validated') or shard.get('split', 'train') != 'train':
-            continue
-        grasps = GraspSet.load(root / shard['file'])
-        kept = np.asarray(grasps.extras['valid'], dtype=bool)
-        kept &= np.asarray(grasps.extras['physics_penetration_m']) <= MAX_TRAINING_PENETRATION_M
-        if not kept.any():
+    for shard, grasps in kept_shards(root, split='train'):
+        if len(grasps) == 0:
             continue
         key = (shard['hand'], shard.get('grasp_mode', 'flexion'), shard['object'])
-        counts[key] += int(kept.sum())
-        i = int(np.flatnonzero(kept)[np.argmin(grasps.extras['energy'][kept])])
+        counts[key] += len(grasps)
+        i = int(np.argmin(grasps.extras['energy']))
         if key not in best or grasps.extras['energy'][i] < best[key][0].extras['energy'][best[key][1]]:
             best[key] = (grasps, i)
     panels = defaultdict(list)
