@@ -17,6 +17,7 @@ kept grasps over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fil
     synthesize_grasps --objects train --seeds 12 --fill-to 100 --min-yield 0.02 --workers 2
 """
 import argparse
+from dataclasses import replace
 from functools import partial
 import multiprocessing
 import os
@@ -94,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
     parser.add_argument('--batch-size', type=int, default=SynthesisConfig.batch_size)
     parser.add_argument('--steps', type=int, default=SynthesisConfig().anneal.n_steps)
+    parser.add_argument('--annealing-period', type=int, default=SynthesisConfig().anneal.annealing_period,
+                        help='steps between temperature decays (AnnealSettings; for A/B runs)')
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
@@ -120,6 +123,7 @@ def main(argv=None) -> int:
         print(error, file=sys.stderr)
         return 2
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
+    config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
     pairs = _pairs_to_fill(_objects(args.objects), hands, args)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery) for obj, hand in pairs for seed in args.seeds
