@@ -24,6 +24,7 @@ setup(
             'synthesize_grasps = dexgrasp_dataset.cli:main',
             'dataset_report = dexgrasp_dataset.report:main',
             'revalidate_dataset = dexgrasp_dataset.revalidate:main',
+            'migrate_dataset = dexgrasp_dataset.migrate:main',
         ],
     },
 )

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 
-from dexgrasp_dataset import cli
+from dexgrasp_dataset import cli, migrate
 from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
     pair_counts, read_index, rebuild_index, shard_done, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
@@ -56,7 +56,9 @@ def test_shards_round_trip_through_the_loader(tmp_path):
     grasps = validate(_random_grasps(), 'contactdb+cube_small',
                       validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
                           'valid': np.array([1, 0, 1, 1, 0], bool), 'displacement_m': np.zeros((5, 6))}))
-    write_shard(tmp_path, grasps, _metadata(grasps, True))
+    path = write_shard(tmp_path, grasps, _metadata(grasps, True))
+    assert len(GraspSet.load(path)) == 3                               # the failed candidates are not stored
+    assert read_metadata(path)['n_tried'] == 5 and read_metadata(path)['file'] == 'allegro/' + path.name
     unvalidated = _random_grasps('ezgripper', 4, seed=3)
     unvalidated.extras['physics_validated'] = np.zeros(4, bool)
     write_shard(tmp_path, unvalidated, _metadata(unvalidated, False))
@@ -137,8 +139,8 @@ def test_scissor_shards_sit_beside_flexion_shards(tmp_path, capsys):
     shard = read_index(tmp_path)['shards'][0]
     assert shard['grasp_mode'] == 'scissor'
     assert read_index(tmp_path)['configs'][shard['config_tag']]['grasp_mode'] == 'scissor'
-    metadata_path = tmp_path / 'robotiq_3finger' / 'contactdb+cube_small__seed0-scissor.json'
-    assert 'config' not in json.loads(metadata_path.read_text())   # written once per tag, beside the index
+    shard_path = tmp_path / 'robotiq_3finger' / 'contactdb+cube_small__seed0-scissor.npz'
+    assert 'config' not in read_metadata(shard_path)              # written once per tag, beside the index
     config_path = tmp_path / 'configs' / f'{shard["config_tag"]}.json'
     assert json.loads(config_path.read_text())['grasp_mode'] == 'scissor'
     assert shard['file'] == 'robotiq_3finger/contactdb+cube_small__seed0-scissor.npz'
@@ -174,13 +176,37 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
         assert named in capsys.readouterr().err
 
 
-def test_index_reads_configs_written_inline_by_older_shards(tmp_path):
-    grasps = _all_valid(_random_grasps(n=2))
-    write_shard(tmp_path, grasps, dict(_metadata(grasps, True), n_valid=2, config_tag='abc', config={'k': 1}))
-    assert (tmp_path / 'configs' / 'abc.json').exists()
-    legacy = dict(_metadata(grasps, True), seed=1, n_valid=2, config_tag='old', config={'k': 2})
-    write_shard(tmp_path, grasps, legacy)
-    path = tmp_path / 'allegro' / 'contactdb+cube_small__seed1.json'          # as older code wrote it
-    path.write_text(json.dumps(dict(json.loads(path.read_text()), config={'k': 2})))
-    (tmp_path / 'configs' / 'old.json').unlink()
-    assert rebuild_index(tmp_path)['configs'] == {'abc': {'k': 1}, 'old': {'k': 2}}
+def _write_version_1(root, grasps, metadata):
+    """Write a shard as the version 1 code did: a float64 GraspSet file (format 1) and its metadata .json."""
+    stem = root / grasps.hand / f'{grasps.object_name}__seed{metadata["seed"]}'
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    extras = {f'extra_{key}': value for key, value in grasps.extras.items()}
+    np.savez_compressed(stem.with_suffix('.npz'), format_version=1, hand=grasps.hand,
+                        object_name=grasps.object_name, frame_id=grasps.frame_id, rotation=grasps.rotation,
+                        translation=grasps.translation, theta=grasps.theta, **extras)
+    metadata = dict(metadata, file=f'{grasps.hand}/{stem.name}.npz', dataset_version=1)
+    stem.with_suffix('.json').write_text(json.dumps(metadata))
+
+
+def test_version_1_roots_are_migrated_in_place_with_the_same_grasps(tmp_path, capsys):
+    grasps = validate(_random_grasps(), 'contactdb+cube_small',
+                      validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
+                          'valid': np.array([0, 1, 1, 0, 1], bool), 'displacement_m': np.zeros((5, 6))}))
+    _write_version_1(tmp_path, grasps, dict(_metadata(grasps, True), n_valid=3, config_tag='old',
+                                            config={'k': 2}))                  # the oldest: config inline
+    unvalidated = _random_grasps(n=4, seed=3)
+    _write_version_1(tmp_path, unvalidated, dict(_metadata(unvalidated, False), seed=1, config_tag='old'))
+    with pytest.raises(ValueError, match='2 shards of dataset version 1.*run migrate_dataset'):
+        rebuild_index(tmp_path)
+    assert cli.main(['--hands', 'allegro', '--objects', 'contactdb+cube_small', '--out', str(tmp_path)]) == 2
+    assert 'run migrate_dataset' in capsys.readouterr().err
+    assert migrate.main(['--root', str(tmp_path)]) == 0
+    assert 'held 9 candidates and now store 7' in capsys.readouterr().err
+    assert not list(tmp_path.glob('allegro/*.json'))
+    index = read_index(tmp_path)
+    assert index['version'] == 2 and index['configs'] == {'old': {'k': 2}} and len(index['shards']) == 2
+    (migrated,) = load_grasp_sets(tmp_path)
+    np.testing.assert_allclose(migrated.theta, grasps.theta[[1, 2, 4]], atol=1e-6)
+    assert len(load_dataset(tmp_path, include_unvalidated=True)) == 3 + 2      # candidate_ok rows kept
+    assert migrate.main(['--root', str(tmp_path)]) == 0                          # nothing left: a no-op
+    assert '0 version 1 shards' in capsys.readouterr().err

@@ -1,9 +1,7 @@
 """Shards judged under other validator settings are found and re-judged in place; deep grasps are capped."""
-import json
-
 import numpy as np
 
-from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 
 from dexgrasp_dataset.dataset import load_dataset, MAX_TRAINING_PENETRATION_M, read_index, rebuild_index, \
     write_shard
@@ -35,15 +33,16 @@ def _write(root, valid, penetration_m, settings):
 def test_stale_shards_are_rejudged_in_place(tmp_path):
     original = _write(tmp_path, [1, 1, 1, 0, 0], [0.0] * 5, OLD)
     assert len(stale_shards(tmp_path, OLD)) == 0
-    (meta_path,) = stale_shards(tmp_path, NEW)
-    metadata = revalidate_shard(tmp_path, meta_path, NEW, validator=_judge([0, 1, 0, 0, 1], [0.0] * 5))
+    (shard_path,) = stale_shards(tmp_path, NEW)
+    # the shard stores its three valid grasps; the new settings keep two of them
+    metadata = revalidate_shard(tmp_path, shard_path, NEW, validator=_judge([0, 1, 1], [0.0] * 3))
     assert metadata['n_valid_before'] == 3 and metadata['n_valid'] == 2 and metadata['physics'] == NEW
-    assert json.loads(meta_path.read_text())['physics'] == NEW
+    assert read_metadata(shard_path)['physics'] == NEW
     assert len(stale_shards(tmp_path, NEW)) == 0
     rebuild_index(tmp_path)
     assert read_index(tmp_path)['shards'][0]['n_valid'] == 2
     dataset = load_dataset(tmp_path)
-    np.testing.assert_allclose(dataset.rotation, original.rotation[[1, 4]])    # poses kept, verdicts new
+    np.testing.assert_allclose(dataset.rotation, original.rotation[[1, 2]], atol=1e-6)   # poses kept
 
 
 def test_training_leaves_out_deep_grasps(tmp_path):

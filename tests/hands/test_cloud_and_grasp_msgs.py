@@ -6,7 +6,7 @@ from std_msgs.msg import Header
 
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError, xyz_to_cloud
 from dexgrasp_hands.grasp_msgs import GraspMessageError, grasp_set_to_msg, msg_to_grasp_set
-from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 from dexgrasp_hands.hand_model import HandModel
 from scipy.spatial.transform import Rotation
 
@@ -56,7 +56,38 @@ def test_grasp_array_round_trip(tmp_path):
     assert np.allclose(back.rotation, grasps.rotation, atol=1e-9)
     assert np.allclose(back.theta, grasps.theta)
     path = grasps.save(tmp_path / 'grasps.npz')
-    assert np.array_equal(GraspSet.load(path).theta, grasps.theta)
+    np.testing.assert_allclose(GraspSet.load(path).theta, grasps.theta, atol=1e-6)    # float32 rows
+
+
+def test_grasp_files_keep_extras_dtypes_and_metadata_and_read_format_1(tmp_path):
+    n = 4
+    rng = np.random.default_rng(1)
+    extras = {'valid': np.array([1, 0, 1, 1], bool),
+              'contact_index': rng.integers(0, 900, (n, 4)).astype(np.int16),
+              'displacement_m': rng.normal(size=(n, 6)), 'id': np.arange(n, dtype=np.int64) + 2**40,
+              'failure_reason': np.array(['', 'slipped', '', 'x'])}
+    grasps = GraspSet('barrett', Rotation.random(n, random_state=1).as_matrix(), rng.normal(size=(n, 3)),
+                      rng.normal(size=(n, 8)), 'ycb+apple', 'object', extras)
+    path = grasps.save(tmp_path / 'grasps.npz', metadata={'seed': 3})
+    back = GraspSet.load(path)
+    assert read_metadata(path) == {'seed': 3} and (back.hand, back.object_name, back.frame_id) == (
+        'barrett', 'ycb+apple', 'object')
+    for key, value in extras.items():
+        assert back.extras[key].dtype == value.dtype and back.extras[key].shape == value.shape, key
+    assert np.array_equal(back.extras['id'], extras['id'])            # 64-bit integers stay exact
+    assert np.array_equal(back.extras['contact_index'], extras['contact_index'])
+    assert back.extras['failure_reason'].tolist() == extras['failure_reason'].tolist()
+    np.testing.assert_allclose(back.rotation, grasps.rotation, atol=1e-6)
+    np.testing.assert_allclose(back.extras['displacement_m'], extras['displacement_m'], rtol=1e-6)
+    np.savez_compressed(tmp_path / 'old.npz', format_version=1, hand='barrett', object_name='ycb+apple',
+                        frame_id='object', rotation=grasps.rotation, translation=grasps.translation,
+                        theta=grasps.theta, extra_valid=extras['valid'])
+    old = GraspSet.load(tmp_path / 'old.npz')
+    assert np.array_equal(old.theta, grasps.theta) and old.extras['valid'].tolist() == [1, 0, 1, 1]
+    assert read_metadata(tmp_path / 'old.npz') == {}
+    np.savez_compressed(tmp_path / 'future.npz', format_version=7)
+    with pytest.raises(ValueError, match='grasp file format 7; this code reads 1, 2'):
+        GraspSet.load(tmp_path / 'future.npz')
 
 
 def test_bad_grasp_arrays_are_named():

@@ -29,8 +29,8 @@ from dexgrasp_hands.hand_specs import GRASP_MODES, HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
 from .config import SynthesisConfig
-from .dataset import DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, shard_stem, \
-    STARVED_AFTER_TRIED, write_shard
+from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
+    shard_stem, STARVED_AFTER_TRIED, write_shard
 
 
 def _objects(names: list) -> list:
@@ -119,6 +119,7 @@ def main(argv=None) -> int:
     from tqdm import tqdm
     try:
         hands = _hands(args.hands, args.mode)
+        check_current(args.out)
     except ValueError as error:
         print(error, file=sys.stderr)
         return 2

@@ -1,13 +1,17 @@
 """The DexGrasp grasp dataset: one shard per (hand, object, seed), an index, and the loader training reads.
 
-Layout (``DATASET_VERSION`` 1) under a root folder::
+Layout (``DATASET_VERSION`` 2) under a root folder::
 
-    index.json                        {"format": "dexgrasp_grasp_dataset", "version": 1,
+    index.json                        {"format": "dexgrasp_grasp_dataset", "version": 2,
                                        "configs": {tag: config}, "shards": [...]}
-    <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 1), one row per grasp
-    <hand>/<object>__seed<k>.json     the shard's metadata (what index.json lists)
+    <hand>/<object>__seed<k>.npz      a dexgrasp_hands GraspSet file (format 2), one row per grasp, with
+                                      the shard's metadata (what index.json lists) as its metadata record
     configs/<tag>.json                the synthesis config of the shards with that ``config_tag``
-    <hand>/<object>__seed<k>-<mode>.* the same for a grasp mode other than 'flexion' (e.g. 'scissor')
+    <hand>/<object>__seed<k>-<mode>.npz  the same for a grasp mode other than 'flexion' (e.g. 'scissor')
+
+A validated shard holds the grasps that passed the Physics Discriminator (``valid``); the candidates that
+failed are counted in its metadata (``n_tried``) but not stored. An unvalidated shard (no physics engine)
+holds every candidate, for development.
 
 Per grasp (GraspSet arrays): ``rotation`` (3, 3) and ``translation`` (3,) of the hand base in the object
 frame (metres), ``theta`` (dof,) in ``HandModel.joint_names`` order, and extras: ``energy`` and its terms
@@ -17,10 +21,12 @@ pre-filter), ``physics_validated``, and when validated ``valid``, ``displacement
 ``physics_penetration_m``. Shard metadata: hand, object, split, seed, ``grasp_mode`` (absent: flexion),
 ``n_tried``, ``n_candidate_ok``, ``n_valid`` (null when not validated), ``validated``, ``seconds`` (CPU
 seconds of the synthesis) and the tag of its synthesis config, which is written once per tag to
-``configs/<tag>.json`` (older shards carry it inline as ``config``). ``index.json`` is rebuilt from the
-metadata and config files, so a crash between a shard and the index loses nothing; it lists each config once
-under ``configs`` (``index['configs'][shard['config_tag']]``).
-Files are written to a temporary name and renamed (atomic).
+``configs/<tag>.json``. ``index.json`` is rebuilt from the shards and config files, so a crash between a
+shard and the index loses nothing; it lists each config once under ``configs``
+(``index['configs'][shard['config_tag']]``). Files are written to a temporary name and renamed (atomic).
+
+Version 1 kept every candidate in a float64 GraspSet file (format 1) with the metadata in a ``.json``
+beside it; ``migrate_dataset`` rewrites such a root as version 2 (in place, resumable).
 """
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -34,11 +40,11 @@ import tempfile
 import numpy as np
 import torch
 
-from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 from dexgrasp_hands.hand_specs import hand_spec, POSE_DIM
 
 DATASET_FORMAT = 'dexgrasp_grasp_dataset'
-DATASET_VERSION = 1
+DATASET_VERSION = 2
 INDEX_NAME = 'index.json'
 CONFIGS_DIR = 'configs'       # <root>/configs/<tag>.json: each synthesis config once
 DEFAULT_ROOT = Path('src/dexgrasp_dataset/data')   # the committed dataset, relative to the repository
@@ -82,17 +88,21 @@ def _atomic_write_bytes(path: Path, write) -> None:
 
 
 def write_shard(root, grasps: GraspSet, metadata: dict) -> Path:
-    """Write one shard (npz, then its metadata JSON, both atomically); return the npz path."""
+    """Write one shard with its metadata, atomically; return its path.
+
+    A validated shard keeps only its valid grasps (the dataset holds what passed the physics tests).
+    """
     root = Path(root)
     stem = shard_stem(grasps.hand, grasps.object_name, int(metadata['seed']),
                       metadata.get('grasp_mode', 'flexion'))
-    npz_path = root / f'{stem}.npz'
-    _atomic_write_bytes(npz_path, grasps.save)
+    if metadata.get('validated'):
+        grasps = grasps.subset(np.asarray(grasps.extras['valid'], dtype=bool))
     metadata = dict(metadata, file=f'{stem}.npz', dataset_version=DATASET_VERSION)
     if 'config' in metadata and metadata.get('config_tag'):
         _write_config(root, metadata['config_tag'], metadata.pop('config'))
-    _atomic_write_bytes(root / f'{stem}.json', lambda p: p.write_text(json.dumps(metadata, sort_keys=True)))
-    return npz_path
+    path = root / f'{stem}.npz'
+    _atomic_write_bytes(path, lambda temporary: grasps.save(temporary, metadata))
+    return path
 
 
 def _write_config(root: Path, tag: str, config: dict) -> None:
@@ -104,30 +114,56 @@ def _write_config(root: Path, tag: str, config: dict) -> None:
 
 
 def shard_done(root, hand: str, object_name: str, seed: int, grasp_mode: str = 'flexion') -> bool:
-    """Return True when the shard and its metadata are both on disk."""
-    stem = Path(root) / shard_stem(hand, object_name, seed, grasp_mode)
-    return stem.with_suffix('.npz').exists() and stem.with_suffix('.json').exists()
+    """Return True when the shard is on disk (it is written whole or not at all)."""
+    return (Path(root) / f'{shard_stem(hand, object_name, seed, grasp_mode)}.npz').exists()
+
+
+def shard_paths(root) -> list:
+    """Return the shard files under ``root``, sorted ('[!.]': not a temporary being written)."""
+    return sorted(Path(root).glob('*/[!.]*__seed*.npz'))
+
+
+def legacy_shards(root) -> list:
+    """Return the metadata files of version 1 shards under ``root`` (``migrate_dataset`` rewrites them)."""
+    return sorted(Path(root).glob('*/[!.]*__seed*.json'))
+
+
+def check_current(root) -> None:
+    """Raise ValueError naming ``migrate_dataset`` when ``root`` holds version 1 shards."""
+    legacy = legacy_shards(root)
+    if legacy:
+        raise ValueError(f'{root}: {len(legacy)} shards of dataset version 1 (e.g. {legacy[0]}); '
+                         f'run migrate_dataset --root {root} first')
 
 
 def rebuild_index(root) -> dict:
     """Collect every shard's metadata into ``index.json`` (atomic); return the index.
 
     The configs go to ``configs`` once per tag and the entries one per line: repeating a config in each of
-    thousands of entries made the index as large as all the shards' metadata files together.
+    thousands of entries made the index as large as all the shards' metadata together.
     """
     root = Path(root)
-    shards = []
-    configs = {path.stem: json.loads(path.read_text())                # '[!.]': not a temporary being written
+    check_current(root)
+    configs = {path.stem: json.loads(path.read_text())
                for path in sorted((root / CONFIGS_DIR).glob('[!.]*.json'))}
-    for meta_path in sorted(root.glob('*/*__seed*.json')):
-        metadata = json.loads(meta_path.read_text())
-        if (root / metadata['file']).exists():
-            if 'config' in metadata:
-                configs[metadata.get('config_tag')] = metadata.pop('config')
-            shards.append(metadata)
+    shards = [read_metadata(path) for path in shard_paths(root)]
     index = {'format': DATASET_FORMAT, 'version': DATASET_VERSION, 'configs': configs, 'shards': shards}
     _atomic_write_bytes(root / INDEX_NAME, lambda p: p.write_text(_index_text(index)))
     return index
+
+
+def migrate_shard(root, metadata_path: Path) -> dict:
+    """Rewrite one version 1 shard (GraspSet file + metadata ``.json``) as version 2; return its metadata.
+
+    The ``.npz`` is replaced first and the ``.json`` removed last, so an interrupted migration repeats the
+    shard (format 1 and 2 files both load) and loses nothing.
+    """
+    metadata = json.loads(Path(metadata_path).read_text())
+    grasps = GraspSet.load(Path(root) / metadata['file'])
+    metadata.pop('file', None)
+    write_shard(root, grasps, metadata)
+    Path(metadata_path).unlink()
+    return metadata
 
 
 def _index_text(index: dict) -> str:
@@ -143,8 +179,9 @@ def read_index(root) -> dict:
     path = Path(root) / INDEX_NAME
     index = json.loads(path.read_text())
     if index.get('format') != DATASET_FORMAT or index.get('version') != DATASET_VERSION:
+        hint = ' (run migrate_dataset)' if index.get('version') == 1 else ''
         raise ValueError(f'{path}: format {index.get("format")!r} version {index.get("version")!r}; '
-                         f'this code reads {DATASET_FORMAT!r} version {DATASET_VERSION}')
+                         f'this code reads {DATASET_FORMAT!r} version {DATASET_VERSION}{hint}')
     return index
 
 

@@ -4,39 +4,40 @@ A shard's verdicts belong to the validator settings they were made with (``metad
 protocol tag and a hash of every setting). When the validator changes, this command re-judges the shards
 whose settings differ (or all, with ``--force``) and rewrites them in place, atomically, one shard at a
 time: an interrupted run resumes where it stopped. The synthesized poses are kept as they are; only the
-physics fields (``valid``, ``displacement_m``, ``physics_penetration_m``) and the metadata change.
+physics fields (``valid``, ``displacement_m``, ``physics_penetration_m``) and the metadata change. A
+validated shard stores only the grasps that were valid, so re-judging can keep or drop them but not bring
+back candidates that failed before: for those, synthesize the seed again (deterministic per seed).
 """
 import argparse
-import json
 from pathlib import Path
 import sys
 
-from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 from dexgrasp_hands.hand_specs import hand_spec
 
-from .dataset import DEFAULT_ROOT, rebuild_index, write_shard
+from .dataset import DEFAULT_ROOT, rebuild_index, shard_paths, write_shard
 from .validation import PHYSICS_KEYS, validate, validator_settings
 
 
 def stale_shards(root, settings: dict, hands=None, objects=None, force: bool = False) -> list:
-    """Return the metadata paths of the shards judged under other settings than ``settings``."""
+    """Return the paths of the shards judged under other settings than ``settings``."""
     hands = None if hands is None else {hand_spec(hand).name for hand in hands}
     stale = []
-    for meta_path in sorted(Path(root).glob('*/*__seed*.json')):
-        metadata = json.loads(meta_path.read_text())
+    for shard_path in shard_paths(root):
+        metadata = read_metadata(shard_path)
         if hands is not None and metadata['hand'] not in hands:
             continue
         if objects is not None and metadata['object'] not in objects:
             continue
         if force or metadata.get('physics') != settings:
-            stale.append(meta_path)
+            stale.append(shard_path)
     return stale
 
 
-def revalidate_shard(root, meta_path: Path, settings: dict, validator=None) -> dict:
+def revalidate_shard(root, shard_path: Path, settings: dict, validator=None) -> dict:
     """Re-judge one shard and rewrite it; return its new metadata."""
-    metadata = json.loads(meta_path.read_text())
-    grasps = GraspSet.load(Path(root) / metadata['file'])
+    metadata = read_metadata(shard_path)
+    grasps = GraspSet.load(shard_path)
     extras = {key: value for key, value in grasps.extras.items() if key not in PHYSICS_KEYS}
     unjudged = GraspSet(grasps.hand, grasps.rotation, grasps.translation, grasps.theta, grasps.object_name,
                         grasps.frame_id, extras)
@@ -71,8 +72,8 @@ def main(argv=None) -> int:
     print(f'{len(stale)} shards to re-judge under {settings}', file=sys.stderr)
     before = after = 0
     with tqdm(stale, unit='shard') as bar:
-        for meta_path in bar:
-            metadata = revalidate_shard(args.root, meta_path, settings)
+        for shard_path in bar:
+            metadata = revalidate_shard(args.root, shard_path, settings)
             before += metadata['n_valid_before'] or 0
             after += metadata['n_valid'] or 0
             bar.set_postfix_str(f"{metadata['hand']}/{metadata['object']}: "

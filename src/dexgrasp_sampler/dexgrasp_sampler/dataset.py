@@ -66,7 +66,11 @@ def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:
 
 
 def _raw_grasp_sets(root: Path, hands, objects) -> list:
-    """Every grasp of every shard, validated or not, pre-filter passed or not (development only)."""
+    """Every stored grasp, pre-filter passed or not (development only).
+
+    That is every candidate of an unvalidated shard, but only the valid ones of a validated shard: the
+    dataset does not store the candidates that failed the physics tests.
+    """
     sets = []
     for shard in read_index(root)['shards']:
         if (hands and shard['hand'] not in hands) or (objects and shard['object'] not in objects):
