@@ -6,7 +6,8 @@
 # came out valid too rarely (--min-yield, judged after 64 tries). Resumable: finished shards are skipped.
 #
 # Env: WORKERS (default 2), OUT (default src/dexgrasp_dataset/data), INSTALL (default install/: a copy of
-# the colcon install to run from, so that rebuilding the workspace does not change a long run's code).
+# the colcon install to run from, so that rebuilding the workspace does not change a long run's code),
+# COMPILE (default 1: synthesize_grasps --compile, the energy through torch.compile; 0: eager torch).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ $# -lt 1 ]; then
@@ -21,10 +22,12 @@ source scripts/env.sh --no-install
 COLCON_CURRENT_PREFIX="$install" . "$install/setup.sh"
 set -u
 synthesize="$install/dexgrasp_dataset/lib/dexgrasp_dataset/synthesize_grasps"   # colcon isolated layout
+compile=()
+if [ "${COMPILE:-1}" = 1 ]; then compile=(--compile); fi
 for seed in "$@"; do
   echo "[fill_dataset] seed $seed: scissor (Robotiq-3F), then flexion (all hands)" >&2
   OMP_NUM_THREADS=1 "$synthesize" --mode scissor --objects train --seeds "$seed" --batch-size 16 --steps 500 \
-    --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out"
+    --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out" "${compile[@]}"
   OMP_NUM_THREADS=1 "$synthesize" --objects train --seeds "$seed" --batch-size 16 --steps 500 \
-    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out"
+    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
 done

@@ -1,12 +1,15 @@
 """The annealing lowers the energy on a sphere for every hand and is deterministic per seed."""
+import shutil
+
 import pytest
 import torch
 
 from dexgrasp_hands.hand_specs import HAND_NAMES
 
 from dexgrasp_dataset.config import SynthesisConfig
+from dexgrasp_dataset.energy import GraspEnergy
 from dexgrasp_dataset.initialization import approach_axis, initial_configs
-from dexgrasp_dataset.optimizer import optimize_grasps
+from dexgrasp_dataset.optimizer import _energy_and_grad, compiled_energy_and_grad, optimize_grasps
 from dexgrasp_dataset.synthesis import cached_hand_model
 
 SMALL = SynthesisConfig(batch_size=8, n_hand_points=256).with_steps(60)
@@ -57,3 +60,23 @@ def test_scissor_mode_pinches_a_small_sphere_between_fingers_b_and_c(small_spher
 def test_an_unknown_grasp_mode_is_refused():
     with pytest.raises(ValueError, match="unknown grasp mode 'fist'"):
         SynthesisConfig(grasp_mode='fist')
+
+
+@pytest.mark.skipif(shutil.which('c++') is None and shutil.which('g++') is None,
+                    reason='torch.compile (inductor) needs a C++ compiler')
+def test_compiled_energy_matches_eager_and_stays_deterministic(sphere_field):
+    model = cached_hand_model('ezgripper', 1024)                        # the smallest graph to compile
+    energy = GraspEnergy(model, sphere_field, SMALL)
+    generator = torch.Generator().manual_seed(0)
+    state = initial_configs(model, sphere_field, SMALL.batch_size, generator)
+    contact_index = torch.randint(0, energy.n_candidates, (SMALL.batch_size, SMALL.n_contacts),
+                                  generator=generator)
+    eager, eager_grad = _energy_and_grad(energy, state, contact_index)
+    compiled, compiled_grad = compiled_energy_and_grad()(energy, state, contact_index)
+    for name, value in eager.__dict__.items():
+        torch.testing.assert_close(getattr(compiled, name), value, rtol=1e-5, atol=1e-6, msg=name)
+    torch.testing.assert_close(compiled_grad, eager_grad, rtol=1e-4, atol=1e-4 * eager_grad.abs().max())
+    first = optimize_grasps(model, sphere_field, SMALL, seed=1, compiled=True)
+    again = optimize_grasps(model, sphere_field, SMALL, seed=1, compiled=True)
+    assert torch.equal(first.config, again.config)
+    assert first.energy.total.mean() < 0.9 * first.initial_energy.mean()

@@ -26,6 +26,7 @@ def test_report_figures_come_from_the_shards(tmp_path):
     assert ('All hands: 2 kept grasps on training objects, 98 missing to 100 per (hand, training object) '
             'pair; the fullest pair has 2 (allegro, contactdb+cube_small).') in text
     assert (tmp_path / 'report' / 'allegro_penetration.png').exists()
+    assert 'On disk: 0.0 MB in 2 files (1 shards, 0.0 MB; index and configs 0.0 MB)' in text
     assert (tmp_path / 'report' / 'gallery' / 'allegro_flexion.png').exists()
     assert '![allegro flexion](gallery/allegro_flexion.png)' in text
     assert '| Allegro | flexion | 3 | 6 | 50.0 | 300 |' in text            # shards without a mode: flexion

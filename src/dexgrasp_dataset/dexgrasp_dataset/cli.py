@@ -72,9 +72,9 @@ def _worker_validator():
 def _run_job(job, in_pool: bool = False):
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     from .synthesis import synthesize_shard
-    hand, object_name, seed, config, out, gallery = job
+    hand, object_name, seed, config, out, gallery, compiled = job
     validator = _worker_validator() if in_pool else None
-    grasps, metadata = synthesize_shard(hand, object_name, seed, config, validator)
+    grasps, metadata = synthesize_shard(hand, object_name, seed, config, validator, compiled)
     write_shard(out, grasps, metadata)
     if gallery:
         from .gallery import render_gallery
@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
+    parser.add_argument('--compile', action='store_true',
+                        help='run the energy through torch.compile (needs a C++ compiler): faster steps '
+                             'after a one-off build per worker and hand; shards record torch_compile')
     parser.add_argument('--fill-to', type=int, metavar='N',
                         help='leave out pairs that already hold N grasps training keeps')
     parser.add_argument('--min-yield', type=float, metavar='F',
@@ -127,7 +130,8 @@ def main(argv=None) -> int:
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
     pairs = _pairs_to_fill(_objects(args.objects), hands, args)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
-    jobs = [(hand, obj, seed, config, args.out, args.gallery) for obj, hand in pairs for seed in args.seeds
+    jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs
+            for seed in args.seeds
             if not shard_done(args.out, hand, obj, seed, args.mode)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()

@@ -6,6 +6,7 @@ batch of squared gradients, ``s`` the decayed step size) and resamples each cont
 annealed temperature ``T``, otherwise the candidate keeps its configuration, contacts and gradient.
 """
 from dataclasses import dataclass
+from functools import lru_cache
 import time
 
 import torch
@@ -37,16 +38,34 @@ def _energy_and_grad(energy: GraspEnergy, config: torch.Tensor, contact_index: t
     return detached, grad
 
 
+@lru_cache(maxsize=1)
+def compiled_energy_and_grad():
+    """Return ``_energy_and_grad`` through ``torch.compile`` (inductor; needs a C++ compiler).
+
+    One graph per hand and grasp mode (the shapes), built once per process; inductor caches the generated
+    code on disk, so later processes build faster. The compiled kernels add and multiply in another order,
+    so a shard made with them is not bit-identical to the eager one (both are deterministic per seed).
+    """
+    import torch._dynamo
+    torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 32)  # 5 hands, 2 modes
+    return torch.compile(_energy_and_grad, dynamic=False)
+
+
 def optimize_grasps(hand_model, object_field: ObjectField, config: SynthesisConfig = SynthesisConfig(),
-                    seed: int = 0, batch_size: int | None = None, progress=None) -> OptimizationResult:
-    """Run the annealing for one hand on one object; the same seed gives the same result (one thread)."""
+                    seed: int = 0, batch_size: int | None = None, progress=None,
+                    compiled: bool = False) -> OptimizationResult:
+    """Run the annealing for one hand on one object; the same seed gives the same result (one thread).
+
+    ``compiled``: evaluate the energy and its gradient with ``compiled_energy_and_grad`` (faster on CPU).
+    """
     started = time.perf_counter()
+    energy_and_grad = compiled_energy_and_grad() if compiled else _energy_and_grad
     batch = batch_size or config.batch_size
     generator = torch.Generator().manual_seed(seed)
     energy = GraspEnergy(hand_model, object_field, config)
     state = initial_configs(hand_model, object_field, batch, generator, config.init, config.grasp_mode)
     contact_index = torch.randint(0, energy.n_candidates, (batch, config.n_contacts), generator=generator)
-    terms, grad = _energy_and_grad(energy, state, contact_index)
+    terms, grad = energy_and_grad(energy, state, contact_index)
     initial = terms.total.clone()
     anneal = config.anneal
     ema = torch.zeros(state.shape[1], dtype=state.dtype)
@@ -59,7 +78,7 @@ def optimize_grasps(hand_model, object_field: ObjectField, config: SynthesisConf
         switch = torch.rand(contact_index.shape, generator=generator) < anneal.switch_probability
         resampled = torch.randint(0, energy.n_candidates, contact_index.shape, generator=generator)
         proposal_index = torch.where(switch, resampled, contact_index)
-        new_terms, new_grad = _energy_and_grad(energy, proposal, proposal_index)
+        new_terms, new_grad = energy_and_grad(energy, proposal, proposal_index)
         cooling = anneal.temperature_decay ** (step // anneal.annealing_period)
         temperature = anneal.starting_temperature * cooling
         u = torch.rand(batch, generator=generator, dtype=state.dtype)

@@ -191,7 +191,7 @@ def markdown(summaries: dict, root: Path) -> str:
               f'{progress["missing"]} missing to {TARGET_PER_PAIR} per (hand, training object) pair; '
               f'the fullest pair has {most} '
               f'({most_hand}, {most_object}).', '']
-    lines += [_starved_line(starved_pairs(summaries)), '', '![yield](yield.png)', '']
+    lines += [_starved_line(starved_pairs(summaries)), '', _size_line(root), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
     for hand in [h for h in HAND_NAMES if h in summaries]:
         lines += [f'## {hand_spec(hand).display_name}', '',
@@ -204,6 +204,19 @@ def markdown(summaries: dict, root: Path) -> str:
             lines.append(f'| {name} | {split[name]} | {valid} | {kept} | {tried} | {missing} |')
         lines += ['', f'![penetration]({hand}_penetration.png)', '']
     return '\n'.join(lines)
+
+
+SIZE_GOAL_MB = 30.0     # the dataset is committed to git: it has to stay small
+
+
+def _size_line(root: Path) -> str:
+    """Return a line with the dataset's size on disk (apparent bytes), split into shards and the rest."""
+    files = [path for path in Path(root).rglob('[!.]*') if path.is_file()]
+    shards = [path for path in files if path.suffix == '.npz']
+    megabytes = [sum(path.stat().st_size for path in group) / 1e6 for group in (files, shards)]
+    return (f'On disk: {megabytes[0]:.1f} MB in {len(files)} files ({len(shards)} shards, '
+            f'{megabytes[1]:.1f} MB; index and configs {megabytes[0] - megabytes[1]:.1f} MB); '
+            f'the goal is under {SIZE_GOAL_MB:g} MB.')
 
 
 def _starved_line(starved: list) -> str:

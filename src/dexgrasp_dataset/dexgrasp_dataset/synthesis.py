@@ -67,14 +67,20 @@ def result_to_grasps(hand_model, object_field: ObjectField, result: Optimization
                     'object', extras)
 
 
-def synthesize_shard(hand: str, object_name: str, seed: int, config: SynthesisConfig, validator=None):
-    """Optimize, measure and validate one shard; return (GraspSet, metadata dict)."""
+def synthesize_shard(hand: str, object_name: str, seed: int, config: SynthesisConfig, validator=None,
+                     compiled: bool = False):
+    """Optimize, measure and validate one shard; return (GraspSet, metadata dict).
+
+    ``compiled``: run the energy through ``torch.compile`` (``optimizer.compiled_energy_and_grad``); the
+    metadata then says ``torch_compile: true``, since such a shard is reproduced only that way.
+    """
     torch.set_num_threads(1)
     hand_model = cached_hand_model(hand, 1024)
     field = cached_object_field(object_name, config.n_object_points, config.n_object_penetration_points,
                                 config.object_sdf_grid)
     result = optimize_grasps(hand_model, field, config,
-                             seed=shard_seed(hand_model.name, object_name, seed, config.grasp_mode))
+                             seed=shard_seed(hand_model.name, object_name, seed, config.grasp_mode),
+                             compiled=compiled)
     grasps = validate(result_to_grasps(hand_model, field, result, config), object_name, validator)
     validated = bool(len(grasps)) and bool(grasps.extras['physics_validated'].all())
     metadata = {
@@ -88,4 +94,6 @@ def synthesize_shard(hand: str, object_name: str, seed: int, config: SynthesisCo
         'config_tag': config.tag(), 'config': config.to_dict(),
         'physics': validator_settings() if validated else None,
     }
+    if compiled:
+        metadata['torch_compile'] = True
     return grasps, metadata

@@ -182,8 +182,10 @@ class HandModel:
     def link_transforms(self, config: torch.Tensor) -> torch.Tensor:
         """Return the world transforms (B, L, 4, 4) of the links with collision geometry."""
         _check_tensor('config', config, (6 + self.dof,))
-        frames = self.chain.forward_kinematics(config, frame_indices=self._frame_indices)
-        return torch.stack([frames[name].get_matrix() for name in self.collision_links], dim=1)
+        # the tensor API, not forward_kinematics(): that builds a dict of Transform3d through Tensor.item(),
+        # which costs time per call and breaks torch.compile's graph (synthesize_grasps --compile)
+        frames = self.chain.forward_kinematics_tensor(torch.atleast_2d(config))      # (frames, B, 4, 4)
+        return frames[self._frame_indices].transpose(0, 1)
 
     def surface_cloud(self, config: torch.Tensor) -> HandCloud:
         """Return the posed surface points with normals and finger labels."""
