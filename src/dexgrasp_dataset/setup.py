@@ -25,6 +25,7 @@ setup(
             'dataset_report = dexgrasp_dataset.report:main',
             'revalidate_dataset = dexgrasp_dataset.revalidate:main',
             'migrate_dataset = dexgrasp_dataset.migrate:main',
+            'benchmark_synthesis = dexgrasp_dataset.benchmark:main',
         ],
     },
 )

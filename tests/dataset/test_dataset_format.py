@@ -210,3 +210,11 @@ def test_version_1_roots_are_migrated_in_place_with_the_same_grasps(tmp_path, ca
     assert len(load_dataset(tmp_path, include_unvalidated=True)) == 3 + 2      # candidate_ok rows kept
     assert migrate.main(['--root', str(tmp_path)]) == 0                          # nothing left: a no-op
     assert '0 version 1 shards' in capsys.readouterr().err
+
+
+def test_compile_without_a_cpp_compiler_is_refused_by_name(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(cli, 'cpp_compiler', lambda: None)
+    with pytest.raises(SystemExit):
+        cli.main(['--hands', 'allegro', '--objects', 'contactdb+cube_small', '--compile',
+                  '--out', str(tmp_path)])
+    assert '--compile: torch.compile needs a C++ compiler' in capsys.readouterr().err

@@ -1,6 +1,4 @@
 """The annealing lowers the energy on a sphere for every hand and is deterministic per seed."""
-import shutil
-
 import pytest
 import torch
 
@@ -9,7 +7,8 @@ from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_dataset.config import SynthesisConfig
 from dexgrasp_dataset.energy import GraspEnergy
 from dexgrasp_dataset.initialization import approach_axis, initial_configs
-from dexgrasp_dataset.optimizer import _energy_and_grad, compiled_energy_and_grad, optimize_grasps
+from dexgrasp_dataset.optimizer import _energy_and_grad, compiled_energy_and_grad, cpp_compiler, \
+    optimize_grasps
 from dexgrasp_dataset.synthesis import cached_hand_model
 
 SMALL = SynthesisConfig(batch_size=8, n_hand_points=256).with_steps(60)
@@ -62,8 +61,7 @@ def test_an_unknown_grasp_mode_is_refused():
         SynthesisConfig(grasp_mode='fist')
 
 
-@pytest.mark.skipif(shutil.which('c++') is None and shutil.which('g++') is None,
-                    reason='torch.compile (inductor) needs a C++ compiler')
+@pytest.mark.skipif(cpp_compiler() is None, reason='torch.compile (inductor) needs a C++ compiler')
 def test_compiled_energy_matches_eager_and_stays_deterministic(sphere_field):
     model = cached_hand_model('ezgripper', 1024)                        # the smallest graph to compile
     energy = GraspEnergy(model, sphere_field, SMALL)

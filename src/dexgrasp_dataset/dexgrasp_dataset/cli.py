@@ -31,6 +31,7 @@ from dexgrasp_hands.objects import multidex_split
 from .config import SynthesisConfig
 from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
     shard_stem, STARVED_AFTER_TRIED, write_shard
+from .optimizer import cpp_compiler
 
 
 def _objects(names: list) -> list:
@@ -119,6 +120,8 @@ def main(argv=None) -> int:
         parser.error(f'--fill-to {args.fill_to}: give a target of at least 1 kept grasp per pair')
     if args.min_yield is not None and not 0.0 < args.min_yield <= 1.0:
         parser.error(f'--min-yield {args.min_yield}: give a fraction of the candidates, in (0, 1]')
+    if args.compile and cpp_compiler() is None:
+        parser.error('--compile: torch.compile needs a C++ compiler (g++ or clang++, or CXX); none found')
     from tqdm import tqdm
     try:
         hands = _hands(args.hands, args.mode)

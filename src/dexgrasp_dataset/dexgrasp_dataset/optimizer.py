@@ -38,6 +38,15 @@ def _energy_and_grad(energy: GraspEnergy, config: torch.Tensor, contact_index: t
     return detached, grad
 
 
+def cpp_compiler() -> str | None:
+    """Return the C++ compiler inductor would build with, None when there is none."""
+    try:
+        from torch._inductor.cpp_builder import get_cpp_compiler
+        return get_cpp_compiler()
+    except Exception:            # inductor raises its own error types when no compiler is found
+        return None
+
+
 @lru_cache(maxsize=1)
 def compiled_energy_and_grad():
     """Return ``_energy_and_grad`` through ``torch.compile`` (inductor; needs a C++ compiler).
