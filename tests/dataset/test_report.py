@@ -65,3 +65,13 @@ def test_report_names_the_pairs_more_seeds_will_not_fill(tmp_path):
     assert ('Starved training pairs (2): short of 100 and, in every grasp mode tried, fewer than 2 % of at '
             'least 64 candidates kept; more seeds will not fill them: barrett/contactdb+cube_small '
             '(flexion 1/100), shadowhand/contactdb+cube_small (flexion 0/100)') in text
+
+
+def test_backends_are_compared_on_the_pairs_made_both_ways():
+    def shard(name, n_valid, seconds, **extra):
+        return dict(hand='allegro', object=name, validated=True, n_valid=n_valid, n_tried=16, seconds=seconds,
+                    **extra)
+    shards = [shard('a', 2, 36), shard('a', 4, 18, torch_compile=True), shard('b', 9, 9)]   # 'b': eager only
+    table = report.backend_table(shards)
+    assert '| Allegro | flexion | 2 / 16 (12.5 %) | 200 | 4 / 16 (25.0 %) | 800 |' in table
+    assert report.backend_table(shards[:1]) == []

@@ -193,6 +193,7 @@ def markdown(summaries: dict, root: Path) -> str:
               f'({most_hand}, {most_object}).', '']
     lines += [_starved_line(starved_pairs(summaries)), '', _size_line(root), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
+    lines += backend_table(read_index(root)['shards'])
     for hand in [h for h in HAND_NAMES if h in summaries]:
         lines += [f'## {hand_spec(hand).display_name}', '',
                   f'| object | split | valid | kept | tried | missing to {TARGET_PER_PAIR} kept |',
@@ -236,6 +237,38 @@ def _mode_table(summaries: dict) -> list:
         for mode, (valid, tried, seconds) in sorted(summaries[hand]['modes'].items()):
             lines.append(f'| {hand_spec(hand).display_name} | {mode} | {valid} | {tried} | '
                          f'{100.0 * valid / max(1, tried):.1f} | {valid / max(1e-9, seconds) * 3600:.0f} |')
+    return lines + ['']
+
+
+def backend_table(shards: list) -> list:
+    """Return Markdown lines comparing eager and ``torch_compile`` shards on the pairs made both ways.
+
+    Per hand and grasp mode: valid / tried and valid per CPU-hour of each backend, counted over the
+    (object, mode) pairs that have shards of both (other seeds of the same pairs: a fair yield comparison).
+    """
+    totals = defaultdict(lambda: np.zeros(3))     # (hand, mode, object, compiled): valid, tried, seconds
+    for shard in shards:
+        if shard.get('validated'):
+            key = (shard['hand'], shard.get('grasp_mode', 'flexion'), shard['object'],
+                   bool(shard.get('torch_compile')))
+            totals[key] += (shard['n_valid'], shard['n_tried'], shard['seconds'])
+    per_hand = defaultdict(lambda: np.zeros((2, 3)))
+    for (hand, mode, name, compiled), values in totals.items():
+        if compiled and (hand, mode, name, False) in totals:
+            per_hand[hand, mode] += np.stack([totals[hand, mode, name, False], values])
+    if not per_hand:
+        return []
+    lines = ['Optimizer backend (`synthesize_grasps --compile`), over the pairs made both ways (other seeds '
+             'of the same pairs). CPU-hours are the shards\' optimizer time as they ran, under whatever else '
+             'loaded the machine then; `benchmark_synthesis` measures the speed of the two alone.', '',
+             '| hand | grasp mode | eager valid / tried | eager valid / CPU-h | compiled valid / tried | '
+             'compiled valid / CPU-h |', '|---|---|---|---|---|---|']
+    for hand, mode in sorted(per_hand, key=lambda key: (hand_spec(key[0]).class_id, key[1])):
+        cells = []
+        for valid, tried, seconds in per_hand[hand, mode]:
+            cells += [f'{valid:.0f} / {tried:.0f} ({100 * valid / max(1, tried):.1f} %)',
+                      f'{3600 * valid / max(1e-9, seconds):.0f}']
+        lines.append(f'| {hand_spec(hand).display_name} | {mode} | ' + ' | '.join(cells) + ' |')
     return lines + ['']
 
 
