@@ -27,6 +27,8 @@ def test_report_figures_come_from_the_shards(tmp_path):
             'pair; the fullest pair has 2 (allegro, contactdb+cube_small).') in text
     assert (tmp_path / 'report' / 'allegro_penetration.png').exists()
     assert 'On disk: 0.0 MB in 2 files (1 shards, 0.0 MB; index and configs 0.0 MB)' in text
+    # 2 kept in 36 s: the 98 missing take 98 * 18 s = 0.49 h
+    assert 'To the target: about 0.5 CPU-hours' in text and '(Allegro 0.5);' in text
     assert (tmp_path / 'report' / 'gallery' / 'allegro_flexion.png').exists()
     assert '![allegro flexion](gallery/allegro_flexion.png)' in text
     assert '| Allegro | flexion | 3 | 6 | 50.0 | 300 |' in text            # shards without a mode: flexion

@@ -36,7 +36,8 @@ def hand_summaries(root: Path) -> dict:
     """
     summaries = defaultdict(lambda: {'objects': defaultdict(lambda: [0, 0, 0]), 'split': {}, 'seconds': 0.0,
                                      'theta': [], 'penetration_m': [],
-                                     'modes': defaultdict(lambda: [0, 0, 0.0]), 'pair_counts': {}})
+                                     'modes': defaultdict(lambda: [0, 0, 0.0]), 'pair_counts': {},
+                                     'object_seconds': defaultdict(float)})
     for shard in read_index(root)['shards']:
         if not shard.get('validated'):
             continue
@@ -45,6 +46,7 @@ def hand_summaries(root: Path) -> dict:
         counts[0] += int(shard['n_valid'])
         counts[1] += int(shard['n_tried'])
         summary['seconds'] += float(shard['seconds'])
+        summary['object_seconds'][shard['object']] += float(shard['seconds'])
         mode = summary['modes'][shard.get('grasp_mode', 'flexion')]
         mode[0] += int(shard['n_valid'])
         mode[1] += int(shard['n_tried'])
@@ -59,6 +61,30 @@ def hand_summaries(root: Path) -> dict:
         summaries[hand]['objects'][name][2] = count.kept
         summaries[hand]['pair_counts'][name] = count
     return summaries
+
+
+def hours_to_target(summaries: dict, starved: list) -> dict:
+    """Return {hand: CPU-hours} the pairs short of the target need at their own rate, starved pairs left out.
+
+    A pair's rate is its kept grasps per second of optimizer time over all its shards (eager and compiled
+    together, so the figure is high once compiled shards dominate); a pair with none kept yet gets its
+    hand's rate.
+    """
+    starved_keys = {(hand, name) for hand, name, _ in starved}
+    hours = {}
+    for hand, summary in summaries.items():
+        hand_kept = sum(kept for name, (_, _, kept) in summary['objects'].items()
+                        if summary['split'][name] == 'train')
+        hand_rate = hand_kept / max(1e-9, sum(summary['object_seconds'][name] for name in summary['objects']
+                                              if summary['split'][name] == 'train'))
+        seconds = 0.0
+        for name, (_, _, kept) in summary['objects'].items():
+            if summary['split'][name] != 'train' or kept >= TARGET_PER_PAIR or (hand, name) in starved_keys:
+                continue
+            rate = kept / summary['object_seconds'][name] if kept else hand_rate
+            seconds += (TARGET_PER_PAIR - kept) / max(rate, 1e-9)
+        hours[hand] = seconds / 3600
+    return hours
 
 
 def starved_pairs(summaries: dict, min_yield: float = STARVED_YIELD) -> list:
@@ -191,7 +217,16 @@ def markdown(summaries: dict, root: Path) -> str:
               f'{progress["missing"]} missing to {TARGET_PER_PAIR} per (hand, training object) pair; '
               f'the fullest pair has {most} '
               f'({most_hand}, {most_object}).', '']
-    lines += [_starved_line(starved_pairs(summaries)), '', _size_line(root), '', '![yield](yield.png)', '']
+    starved = starved_pairs(summaries)
+    hours = hours_to_target(summaries, starved)
+    starved_missing = sum(TARGET_PER_PAIR - summaries[hand]['objects'][name][2] for hand, name, _ in starved)
+    lines += [_starved_line(starved), '',
+              f'To the target: about {sum(hours.values()):.1f} CPU-hours of optimizer time for the pairs '
+              'short of it that are not starved, each at its own kept grasps per CPU-hour so far ('
+              + ', '.join(f'{hand_spec(hand).display_name} {hours[hand]:.1f}' for hand in HAND_NAMES
+                          if hand in hours)
+              + f'); the starved pairs hold {starved_missing} of the missing grasps.', '',
+              _size_line(root), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
     lines += backend_table(read_index(root)['shards'])
     for hand in [h for h in HAND_NAMES if h in summaries]:
