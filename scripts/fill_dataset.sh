@@ -2,7 +2,7 @@
 # fill_dataset.sh SEED [SEED ...]: extend the grasp dataset towards 100 kept grasps per (hand, training
 # object) pair, one seed at a time for every pair (so all pairs gain before any gets more seeds).
 # Per seed: Robotiq-3F scissor grasps first (the cheapest valid grasps of that hand), then flexion grasps for
-# all five hands. Pairs that already hold 100 are left out, and so are pairs whose candidates in that mode
+# all five hands (2000 annealing steps, Barrett 500). Pairs that already hold 100 are left out, and so are pairs whose candidates in that mode
 # came out valid too rarely (--min-yield, judged after 64 tries). Resumable: finished shards are skipped.
 #
 # Env: WORKERS (default 2), OUT (default src/dexgrasp_dataset/data), INSTALL (default install/: a copy of
@@ -28,6 +28,12 @@ for seed in "$@"; do
   echo "[fill_dataset] seed $seed: scissor (Robotiq-3F), then flexion (all hands)" >&2
   OMP_NUM_THREADS=1 "$synthesize" --mode scissor --objects train --seeds "$seed" --batch-size 16 --steps 500 \
     --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out" "${compile[@]}"
-  OMP_NUM_THREADS=1 "$synthesize" --objects train --seeds "$seed" --batch-size 16 --steps 500 \
+  # 2000 annealing steps for the hands that converge slowly (kept grasps per CPU-second: ShadowHand 2.0x,
+  # Robotiq-3F 1.4x, Allegro 1.3x, EZGripper 0.9x but more diverse, against 500); Barrett keeps 500 (0.7x
+  # with 2000: its extra valid grasps sit deeper than the cap). A/B in src/dexgrasp_dataset/README.md.
+  OMP_NUM_THREADS=1 "$synthesize" --hands shadowhand allegro robotiq_3finger ezgripper --objects train \
+    --seeds "$seed" --batch-size 16 --steps 2000 \
+    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
+  OMP_NUM_THREADS=1 "$synthesize" --hands barrett --objects train --seeds "$seed" --batch-size 16 --steps 500 \
     --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
 done
