@@ -8,6 +8,7 @@ import torch
 from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 
 from dexgrasp_dataset import cli, migrate
+from dexgrasp_dataset.config import SynthesisConfig
 from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
     pair_counts, read_index, rebuild_index, shard_done, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
@@ -154,18 +155,21 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     starved = validate(_random_grasps('barrett', n=4, seed=2), 'contactdb+cube_small',
                        validator=lambda g, o: GraspSet(g.hand, g.rotation, g.translation, g.theta, o, '', {
                            'valid': np.array([1, 0, 0, 0], bool), 'displacement_m': np.zeros((4, 6))}))
-    write_shard(tmp_path, starved, dict(_metadata(starved, True), n_valid=1, n_tried=100))   # 1 kept
+    tag = SynthesisConfig(batch_size=2).with_steps(2).tag()                     # the config run below
+    write_shard(tmp_path, starved, dict(_metadata(starved, True), n_valid=1, n_tried=100, config_tag=tag))
     rebuild_index(tmp_path)
     counts = pair_counts(tmp_path)
     assert counts['ezgripper', 'contactdb+cube_small'].kept == 4
     assert counts['barrett', 'contactdb+cube_small'].yield_of('flexion') == (1, 100)
     assert counts['barrett', 'contactdb+cube_small'].yield_of('scissor') == (0, 0)
+    assert counts['barrett', 'contactdb+cube_small'].starved('flexion', 0.02, tag)      # 1 kept of 100
+    assert not counts['barrett', 'contactdb+cube_small'].starved('flexion', 0.02, 'other')   # untried there
     args = ['--hands', 'ezgripper', 'barrett', '--objects', 'contactdb+cube_small', '--seeds', '1',
             '--batch-size', '2', '--steps', '2', '--out', str(tmp_path)]
     assert cli.main(args + ['--fill-to', '4', '--min-yield', '0.02']) == 0
     err = capsys.readouterr().err
     assert 'left out 1 pairs holding 4 kept grasps: ezgripper/contactdb+cube_small (4)' in err
-    assert 'below 0.02 kept per flexion candidate: barrett/contactdb+cube_small (1/100)' in err
+    assert 'below 0.02 kept per flexion candidate of this config: barrett/contactdb+cube_small (1/100)' in err
     assert '0 shards to make' in err
     assert cli.main(args + ['--fill-to', '5']) == 0                   # ezgripper not full, barrett judged not
     assert '2 shards to make' in capsys.readouterr().err

@@ -131,7 +131,7 @@ def main(argv=None) -> int:
         return 2
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
-    pairs = _pairs_to_fill(_objects(args.objects), hands, args)
+    pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag())
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs
             for seed in args.seeds
@@ -152,8 +152,12 @@ def main(argv=None) -> int:
     return 0
 
 
-def _pairs_to_fill(objects: list, hands: list, args) -> list:
-    """Return the (object, hand) pairs to run, leaving out (and naming) full and starved ones."""
+def _pairs_to_fill(objects: list, hands: list, args, config_tag: str) -> list:
+    """Return the (object, hand) pairs to run, leaving out (and naming) full ones and starved ones.
+
+    Starved is judged on the shards of this config (``config_tag``): a pair given up at 500 annealing
+    steps gets a fresh trial at 2000.
+    """
     pairs = [(obj, hand) for obj in objects for hand in hands]
     if args.fill_to is None and args.min_yield is None:
         return pairs
@@ -163,13 +167,13 @@ def _pairs_to_fill(objects: list, hands: list, args) -> list:
         count = counts.get((hand, obj), PairCount())
         if args.fill_to is not None and count.kept >= args.fill_to:
             full.append(f'{hand}/{obj} ({count.kept})')
-        elif args.min_yield is not None and count.starved(args.mode, args.min_yield):
-            kept, tried = count.yield_of(args.mode)
+        elif args.min_yield is not None and count.starved(args.mode, args.min_yield, config_tag):
+            kept, tried = count.configs[args.mode, config_tag]
             starved.append(f'{hand}/{obj} ({kept}/{tried})')
         else:
             chosen.append((obj, hand))
     for what, names in ((f'holding {args.fill_to} kept grasps', full),
-                        (f'below {args.min_yield} kept per {args.mode} candidate', starved)):
+                        (f'below {args.min_yield} kept per {args.mode} candidate of this config', starved)):
         if names:
             print(f'left out {len(names)} pairs {what}: {", ".join(names)}', file=sys.stderr)
     return chosen

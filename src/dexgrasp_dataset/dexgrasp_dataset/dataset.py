@@ -277,7 +277,7 @@ def kept_shards(root, hands=None, objects=None, split=None, include_unvalidated:
         yield shard, grasps
 
 
-STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode before its yield is judged
+STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode and config before its yield is judged
 
 
 @dataclass
@@ -285,21 +285,34 @@ class PairCount:
     """What the dataset holds for one (hand, object) pair.
 
     ``kept``: the grasps training keeps; ``modes``: per grasp mode the grasps kept and the candidates tried
-    (validated shards only). A mode's yield counts kept grasps, not valid ones: a grasp that holds but sinks
-    2 cm into the object does not fill the pair.
+    (validated shards only); ``configs``: the same per (grasp mode, synthesis config tag). A yield counts
+    kept grasps, not valid ones: a grasp that holds but sinks 2 cm into the object does not fill the pair.
     """
 
     kept: int = 0
     modes: dict = field(default_factory=dict)     # {grasp mode: [kept, tried]}
+    configs: dict = field(default_factory=dict)   # {(grasp mode, config tag): [kept, tried]}
 
     def yield_of(self, grasp_mode: str) -> tuple:
         """Return (kept, tried) of ``grasp_mode`` ((0, 0) where none was tried)."""
         return tuple(self.modes.get(grasp_mode, (0, 0)))
 
-    def starved(self, grasp_mode: str, min_yield: float) -> bool:
-        """Return True when ``grasp_mode`` was tried often enough and kept less than ``min_yield`` of it."""
-        kept, tried = self.yield_of(grasp_mode)
-        return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
+    def starved(self, grasp_mode: str, min_yield: float, config_tag: str | None = None) -> bool:
+        """Return True when ``grasp_mode`` kept less than ``min_yield`` of its candidates, judged per config.
+
+        With ``config_tag``: that config was tried ``STARVED_AFTER_TRIED`` times or more and kept too
+        little. Without: every config of the mode was (so a new config, e.g. more annealing steps, gets its
+        own trial before the pair is given up).
+        """
+        if config_tag is not None:
+            return _starved(self.configs.get((grasp_mode, config_tag), (0, 0)), min_yield)
+        tried = [counts for (mode, _), counts in self.configs.items() if mode == grasp_mode]
+        return bool(tried) and all(_starved(counts, min_yield) for counts in tried)
+
+
+def _starved(counts, min_yield: float) -> bool:
+    kept, tried = counts
+    return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
 
 
 def pair_counts(root) -> dict:
@@ -313,9 +326,11 @@ def pair_counts(root) -> dict:
     counts = defaultdict(PairCount)
     for shard, grasps in kept_shards(root):
         count = counts[shard['hand'], shard['object']]
-        mode = count.modes.setdefault(shard.get('grasp_mode', 'flexion'), [0, 0])
-        mode[0] += len(grasps)
-        mode[1] += int(shard['n_tried'])
+        grasp_mode = shard.get('grasp_mode', 'flexion')
+        for totals in (count.modes.setdefault(grasp_mode, [0, 0]),
+                       count.configs.setdefault((grasp_mode, shard.get('config_tag')), [0, 0])):
+            totals[0] += len(grasps)
+            totals[1] += int(shard['n_tried'])
         count.kept += len(grasps)
     return dict(counts)
 
