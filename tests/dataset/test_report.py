@@ -64,10 +64,11 @@ def test_report_names_the_pairs_more_seeds_will_not_fill(tmp_path):
     assert report.starved_pairs(summaries) == [('barrett', 'contactdb+cube_small', {'flexion': (1, 100)}),
                                                ('shadowhand', 'contactdb+cube_small', {'flexion': (0, 100)})]
     text = report.markdown(summaries, root)
-    assert ('Starved training pairs (2): short of 100 and, in every grasp mode and synthesis config tried, '
-            'fewer than 2 % of at least 64 candidates kept; more seeds will not fill them (kept / tried per '
-            'mode, all configs): barrett/contactdb+cube_small (flexion 1/100), '
-            'shadowhand/contactdb+cube_small (flexion 0/100)') in text
+    assert ('Starved training pairs (2): short of 100 and, in every grasp mode tried, fewer than 2 % of at '
+            'least 64 candidates kept (all synthesis configs together; `synthesize_grasps --min-yield` '
+            'judges each config on its own and gives a new one a trial); more seeds of these configs will '
+            'not fill them: barrett/contactdb+cube_small (flexion 1/100), shadowhand/contactdb+cube_small '
+            '(flexion 0/100)') in text
 
 
 def test_backends_are_compared_on_the_pairs_made_both_ways():

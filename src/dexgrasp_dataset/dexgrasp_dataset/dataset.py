@@ -298,21 +298,16 @@ class PairCount:
         return tuple(self.modes.get(grasp_mode, (0, 0)))
 
     def starved(self, grasp_mode: str, min_yield: float, config_tag: str | None = None) -> bool:
-        """Return True when ``grasp_mode`` kept less than ``min_yield`` of its candidates, judged per config.
+        """Return True when ``grasp_mode`` was tried often enough and kept less than ``min_yield`` of it.
 
-        With ``config_tag``: that config was tried ``STARVED_AFTER_TRIED`` times or more and kept too
-        little. Without: every config of the mode was (so a new config, e.g. more annealing steps, gets its
-        own trial before the pair is given up).
+        With ``config_tag`` only that synthesis config's candidates count (so a new config, e.g. more
+        annealing steps, gets its own trial on a pair given up under another); without, all of the mode's.
         """
-        if config_tag is not None:
-            return _starved(self.configs.get((grasp_mode, config_tag), (0, 0)), min_yield)
-        tried = [counts for (mode, _), counts in self.configs.items() if mode == grasp_mode]
-        return bool(tried) and all(_starved(counts, min_yield) for counts in tried)
-
-
-def _starved(counts, min_yield: float) -> bool:
-    kept, tried = counts
-    return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
+        if config_tag is None:
+            kept, tried = self.yield_of(grasp_mode)
+        else:
+            kept, tried = self.configs.get((grasp_mode, config_tag), (0, 0))
+        return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
 
 
 def pair_counts(root) -> dict:

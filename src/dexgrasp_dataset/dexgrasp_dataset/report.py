@@ -90,8 +90,8 @@ def hours_to_target(summaries: dict, starved: list) -> dict:
 def starved_pairs(summaries: dict, min_yield: float = STARVED_YIELD) -> list:
     """Return [(hand, object, {mode: (kept, tried)})]: the training pairs that seeds will not fill.
 
-    They are short of the target and every grasp mode tried on them is starved under every synthesis config
-    tried (``PairCount.starved``).
+    They are short of the target and every grasp mode tried on them is starved, all synthesis configs
+    together (``PairCount.starved``).
     """
     starved = []
     for hand in [h for h in HAND_NAMES if h in summaries]:
@@ -262,9 +262,10 @@ def _starved_line(starved: list) -> str:
         tries = ', '.join(f'{mode} {kept}/{tried}' for mode, (kept, tried) in modes.items())
         names.append(f'{hand}/{name} ({tries})')
     return (f'Starved training pairs ({len(starved)}): short of {TARGET_PER_PAIR} and, in every grasp mode '
-            f'and synthesis config tried, fewer than {100 * STARVED_YIELD:g} % of at least '
-            f'{STARVED_AFTER_TRIED} candidates kept; more seeds will not fill them (kept / tried per mode, '
-            'all configs)' + (': ' + ', '.join(names) if names else '.'))
+            f'tried, fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates kept '
+            '(all synthesis configs together; `synthesize_grasps --min-yield` judges each config on its own '
+            'and gives a new one a trial); more seeds of these configs will not fill them'
+            + (': ' + ', '.join(names) if names else '.'))
 
 
 def _mode_table(summaries: dict) -> list:
