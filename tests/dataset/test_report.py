@@ -75,7 +75,10 @@ def test_backends_are_compared_on_the_pairs_made_both_ways():
     def shard(name, n_valid, seconds, **extra):
         return dict(hand='allegro', object=name, validated=True, n_valid=n_valid, n_tried=16, seconds=seconds,
                     **extra)
-    shards = [shard('a', 2, 36), shard('a', 4, 18, torch_compile=True), shard('b', 9, 9)]   # 'b': eager only
+    shards = [shard('a', 2, 36, config_tag='t'), shard('a', 4, 18, config_tag='t', torch_compile=True),
+              shard('b', 9, 9, config_tag='t'),                                                  # eager only
+              shard('a', 16, 9, config_tag='u', torch_compile=True)]           # no eager shard of config u
     table = report.backend_table(shards)
-    assert '| Allegro | flexion | 2 / 16 (12.5 %) | 200 | 4 / 16 (25.0 %) | 800 |' in table
+    assert '| Allegro | flexion | t | 2 / 16 (12.5 %) | 200 | 4 / 16 (25.0 %) | 800 |' in table
+    assert not any('| u |' in line for line in table)
     assert report.backend_table(shards[:1]) == []

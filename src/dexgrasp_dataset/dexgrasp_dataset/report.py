@@ -279,34 +279,36 @@ def _mode_table(summaries: dict) -> list:
 
 
 def backend_table(shards: list) -> list:
-    """Return Markdown lines comparing eager and ``torch_compile`` shards on the pairs made both ways.
+    """Return Markdown lines comparing eager and ``torch_compile`` shards of one config on the same pairs.
 
-    Per hand and grasp mode: valid / tried and valid per CPU-hour of each backend, counted over the
-    (object, mode) pairs that have shards of both (other seeds of the same pairs: a fair yield comparison).
+    Per hand, grasp mode and synthesis config: valid / tried and valid per CPU-hour of each backend, over
+    the objects that have shards of both under that config (other seeds of the same pairs).
     """
-    totals = defaultdict(lambda: np.zeros(3))     # (hand, mode, object, compiled): valid, tried, seconds
+    totals = defaultdict(lambda: np.zeros(3))     # (hand, mode, tag, object, compiled): valid, tried, seconds
     for shard in shards:
         if shard.get('validated'):
-            key = (shard['hand'], shard.get('grasp_mode', 'flexion'), shard['object'],
-                   bool(shard.get('torch_compile')))
+            key = (shard['hand'], shard.get('grasp_mode', 'flexion'), shard.get('config_tag'),
+                   shard['object'], bool(shard.get('torch_compile')))
             totals[key] += (shard['n_valid'], shard['n_tried'], shard['seconds'])
-    per_hand = defaultdict(lambda: np.zeros((2, 3)))
-    for (hand, mode, name, compiled), values in totals.items():
-        if compiled and (hand, mode, name, False) in totals:
-            per_hand[hand, mode] += np.stack([totals[hand, mode, name, False], values])
-    if not per_hand:
+    per_config = defaultdict(lambda: np.zeros((2, 3)))
+    for (hand, mode, tag, name, compiled), values in totals.items():
+        if compiled and (hand, mode, tag, name, False) in totals:
+            per_config[hand, mode, tag] += np.stack([totals[hand, mode, tag, name, False], values])
+    if not per_config:
         return []
-    lines = ['Optimizer backend (`synthesize_grasps --compile`), over the pairs made both ways (other seeds '
-             'of the same pairs). CPU-hours are the shards\' optimizer time as they ran, under whatever else '
-             'loaded the machine then; `benchmark_synthesis` measures the speed of the two alone.', '',
-             '| hand | grasp mode | eager valid / tried | eager valid / CPU-h | compiled valid / tried | '
-             'compiled valid / CPU-h |', '|---|---|---|---|---|---|']
-    for hand, mode in sorted(per_hand, key=lambda key: (hand_spec(key[0]).class_id, key[1])):
+    lines = ['Optimizer backend (`synthesize_grasps --compile`): eager and compiled shards of the same '
+             'synthesis config on the same pairs (other seeds). CPU-hours are the shards\' optimizer time as '
+             'they ran, under whatever else loaded the machine then; `benchmark_synthesis` measures the '
+             'speed of the two alone.', '',
+             '| hand | grasp mode | config | eager valid / tried | eager valid / CPU-h | '
+             'compiled valid / tried | compiled valid / CPU-h |', '|---|---|---|---|---|---|---|']
+    for hand, mode, tag in sorted(per_config,
+                                  key=lambda key: (hand_spec(key[0]).class_id, key[1], str(key[2]))):
         cells = []
-        for valid, tried, seconds in per_hand[hand, mode]:
+        for valid, tried, seconds in per_config[hand, mode, tag]:
             cells += [f'{valid:.0f} / {tried:.0f} ({100 * valid / max(1, tried):.1f} %)',
                       f'{3600 * valid / max(1e-9, seconds):.0f}']
-        lines.append(f'| {hand_spec(hand).display_name} | {mode} | ' + ' | '.join(cells) + ' |')
+        lines.append(f'| {hand_spec(hand).display_name} | {mode} | {tag} | ' + ' | '.join(cells) + ' |')
     return lines + ['']
 
 
