@@ -168,7 +168,7 @@ def _pairs_to_fill(objects: list, hands: list, args, config_tag: str) -> list:
         if args.fill_to is not None and count.kept >= args.fill_to:
             full.append(f'{hand}/{obj} ({count.kept})')
         elif args.min_yield is not None and count.starved(args.mode, args.min_yield, config_tag):
-            kept, tried = count.configs[args.mode, config_tag]
+            kept, tried = count.yield_of(args.mode, config_tag)
             starved.append(f'{hand}/{obj} ({kept}/{tried})')
         else:
             chosen.append((obj, hand))

@@ -284,18 +284,30 @@ STARVED_AFTER_TRIED = 64   # candidates of a pair in one grasp mode and config b
 class PairCount:
     """What the dataset holds for one (hand, object) pair.
 
-    ``kept``: the grasps training keeps; ``modes``: per grasp mode the grasps kept and the candidates tried
-    (validated shards only); ``configs``: the same per (grasp mode, synthesis config tag). A yield counts
-    kept grasps, not valid ones: a grasp that holds but sinks 2 cm into the object does not fill the pair.
+    ``kept``: the grasps training keeps; ``configs``: per (grasp mode, synthesis config tag) the grasps
+    kept and the candidates tried (validated shards only); ``modes`` sums them per grasp mode. A yield
+    counts kept grasps, not valid ones: a grasp that holds but sinks 2 cm into the object does not fill
+    the pair.
     """
 
     kept: int = 0
-    modes: dict = field(default_factory=dict)     # {grasp mode: [kept, tried]}
     configs: dict = field(default_factory=dict)   # {(grasp mode, config tag): [kept, tried]}
 
-    def yield_of(self, grasp_mode: str) -> tuple:
-        """Return (kept, tried) of ``grasp_mode`` ((0, 0) where none was tried)."""
-        return tuple(self.modes.get(grasp_mode, (0, 0)))
+    @property
+    def modes(self) -> dict:
+        """Return {grasp mode: [kept, tried]} over all configs."""
+        totals = {}
+        for (mode, _), (kept, tried) in self.configs.items():
+            total = totals.setdefault(mode, [0, 0])
+            total[0] += kept
+            total[1] += tried
+        return totals
+
+    def yield_of(self, grasp_mode: str, config_tag: str | None = None) -> tuple:
+        """Return (kept, tried) of ``grasp_mode``, of one config with ``config_tag`` ((0, 0): none tried)."""
+        if config_tag is None:
+            return tuple(self.modes.get(grasp_mode, (0, 0)))
+        return tuple(self.configs.get((grasp_mode, config_tag), (0, 0)))
 
     def starved(self, grasp_mode: str, min_yield: float, config_tag: str | None = None) -> bool:
         """Return True when ``grasp_mode`` was tried often enough and kept less than ``min_yield`` of it.
@@ -303,10 +315,7 @@ class PairCount:
         With ``config_tag`` only that synthesis config's candidates count (so a new config, e.g. more
         annealing steps, gets its own trial on a pair given up under another); without, all of the mode's.
         """
-        if config_tag is None:
-            kept, tried = self.yield_of(grasp_mode)
-        else:
-            kept, tried = self.configs.get((grasp_mode, config_tag), (0, 0))
+        kept, tried = self.yield_of(grasp_mode, config_tag)
         return tried >= STARVED_AFTER_TRIED and kept < min_yield * tried
 
 
@@ -321,11 +330,10 @@ def pair_counts(root) -> dict:
     counts = defaultdict(PairCount)
     for shard, grasps in kept_shards(root):
         count = counts[shard['hand'], shard['object']]
-        grasp_mode = shard.get('grasp_mode', 'flexion')
-        for totals in (count.modes.setdefault(grasp_mode, [0, 0]),
-                       count.configs.setdefault((grasp_mode, shard.get('config_tag')), [0, 0])):
-            totals[0] += len(grasps)
-            totals[1] += int(shard['n_tried'])
+        config_key = (shard.get('grasp_mode', 'flexion'), shard.get('config_tag'))
+        totals = count.configs.setdefault(config_key, [0, 0])
+        totals[0] += len(grasps)
+        totals[1] += int(shard['n_tried'])
         count.kept += len(grasps)
     return dict(counts)
 

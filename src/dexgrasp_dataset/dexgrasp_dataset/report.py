@@ -96,9 +96,10 @@ def starved_pairs(summaries: dict, min_yield: float = STARVED_YIELD) -> list:
     starved = []
     for hand in [h for h in HAND_NAMES if h in summaries]:
         for name, count in sorted(summaries[hand]['pair_counts'].items()):
-            if (summaries[hand]['split'].get(name) == 'train' and count.kept < TARGET_PER_PAIR and count.modes
-                    and all(count.starved(mode, min_yield) for mode in count.modes)):
-                starved.append((hand, name, {mode: count.yield_of(mode) for mode in sorted(count.modes)}))
+            modes = count.modes
+            if (summaries[hand]['split'].get(name) == 'train' and count.kept < TARGET_PER_PAIR and modes
+                    and all(count.starved(mode, min_yield) for mode in modes)):
+                starved.append((hand, name, {mode: tuple(totals) for mode, totals in sorted(modes.items())}))
     return starved
 
 
