@@ -108,12 +108,11 @@ class GraspSet:
         """Read a set written by ``save`` (format 2) or by the format 1 writer."""
         with np.load(path, allow_pickle=False) as data:
             header = _header(path, data)
+            separate = {key[len('extra_'):]: data[key] for key in data.files if key.startswith('extra_')}
             if header['format_version'] == 1:
-                extras = {key[len('extra_'):]: data[key] for key in data.files if key.startswith('extra_')}
                 return cls(str(data['hand']), data['rotation'], data['translation'], data['theta'],
-                           str(data['object_name']), str(data['frame_id']), extras)
-            fields = _unpack(data['values'], header['columns'])
-            fields.update({key[len('extra_'):]: data[key] for key in data.files if key.startswith('extra_')})
+                           str(data['object_name']), str(data['frame_id']), separate)
+            fields = _unpack(data['values'], header['columns']) | separate
             pose = [fields.pop(name) for name in ('rotation', 'translation', 'theta')]
             return cls(header['hand'], *pose, header['object_name'], header['frame_id'], fields)
 
