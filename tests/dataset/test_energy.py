@@ -1,4 +1,5 @@
 """The energy terms are zero where they should be and grow where they should."""
+from dataclasses import replace
 import math
 
 import pytest
@@ -65,3 +66,28 @@ def test_hand_far_from_the_object_has_no_penetration(sphere_field):
     assert terms.hand_in_object.abs().max().item() == 0.0
     assert terms.joint_limits.abs().max().item() == 0.0
     assert terms.distance.min().item() > 4 * 0.3
+
+
+@pytest.mark.parametrize('hand', ['ezgripper', 'barrett', 'robotiq_3finger', 'allegro', 'shadowhand'])
+def test_hand_in_object_points_cover_every_link(hand, sphere_field):
+    # The 'leading' subset left Barrett's and Robotiq-3F's last finger links out of this term (1023 surface
+    # points, stride 1, first 512 kept): those links sank 1-3 cm into large objects unpenalized.
+    hand_model = cached_hand_model(hand, 1024)
+    energy = GraspEnergy(hand_model, sphere_field, SynthesisConfig())
+    links = hand_model.surface_link_index
+    tested = torch.bincount(links[energy.hand_point_index], minlength=len(hand_model.collision_links))
+    share = torch.bincount(links, minlength=len(hand_model.collision_links)) * len(energy.hand_point_index)
+    share = share / len(links)
+    assert (tested >= torch.floor(share) - 1).all() and (tested > 0).all(), hand_model.collision_links
+
+
+def test_configs_written_before_the_hand_point_subset_keep_their_meaning():
+    config = SynthesisConfig()
+    old = config.to_dict()
+    del old['hand_point_subset']
+    assert SynthesisConfig.from_dict(old).hand_point_subset == 'leading'
+    assert SynthesisConfig.from_dict(old).tag() == replace(config, hand_point_subset='leading').tag()
+    assert config.tag() != replace(config, hand_point_subset='leading').tag()
+    assert SynthesisConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ValueError, match='hand point subset'):
+        SynthesisConfig(hand_point_subset='random')

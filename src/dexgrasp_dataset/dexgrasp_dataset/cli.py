@@ -28,7 +28,7 @@ import time
 from dexgrasp_hands.hand_specs import GRASP_MODES, HAND_NAMES, hand_spec
 from dexgrasp_hands.objects import multidex_split
 
-from .config import SynthesisConfig
+from .config import HAND_POINT_SUBSETS, SynthesisConfig
 from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
     shard_stem, STARVED_AFTER_TRIED, write_shard
 from .optimizer import cpp_compiler
@@ -98,6 +98,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--steps', type=int, default=SynthesisConfig().anneal.n_steps)
     parser.add_argument('--annealing-period', type=int, default=SynthesisConfig().anneal.annealing_period,
                         help='steps between temperature decays (AnnealSettings; for A/B runs)')
+    parser.add_argument('--hand-point-subset', choices=HAND_POINT_SUBSETS,
+                        default=SynthesisConfig().hand_point_subset,
+                        help="hand points tested against the object (SynthesisConfig; 'leading' reproduces "
+                             "shards made before the setting existed)")
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
@@ -130,7 +134,8 @@ def main(argv=None) -> int:
         print(error, file=sys.stderr)
         return 2
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
-    config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
+    config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period),
+                     hand_point_subset=args.hand_point_subset)
     pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag())
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs

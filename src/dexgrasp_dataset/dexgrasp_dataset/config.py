@@ -55,6 +55,15 @@ class AnnealSettings:
     switch_probability: float = 0.5
 
 
+# How ``n_hand_points`` of the hand's surface cloud are picked for the hand-into-object term:
+# 'even': evenly spaced over the whole cloud, so every link has its share;
+# 'leading': every k-th point with k = n_surface // n_hand_points, cut to the first n_hand_points. When the
+# cloud has fewer than 2 n_hand_points (Barrett, Robotiq-3F: 1023 of 1024) k is 1 and the last links are
+# never tested: 5 Barrett and 10 Robotiq-3F finger links could sink into the object unpenalized. Configs
+# written before this setting existed mean 'leading' (``from_dict``), so their shards can be reproduced.
+HAND_POINT_SUBSETS = ('even', 'leading')
+
+
 @dataclass(frozen=True)
 class SynthesisConfig:
     """Everything a synthesis run depends on, besides the hand, the object and the seed."""
@@ -63,6 +72,7 @@ class SynthesisConfig:
     batch_size: int = 64
     n_contacts: int = 4
     n_hand_points: int = 512          # hand surface points (hand-into-object penetration)
+    hand_point_subset: str = 'even'   # how they are picked: HAND_POINT_SUBSETS
     n_object_points: int = 2048       # object cloud (contact distance, normals)
     n_object_penetration_points: int = 128  # subset tested against the hand SDF
     self_penetration_margin_m: float = 0.005
@@ -76,9 +86,12 @@ class SynthesisConfig:
     max_penetration_m: float = 0.005
 
     def __post_init__(self):
-        """Refuse a grasp mode no hand has."""
+        """Refuse a grasp mode no hand has and an unknown hand point subset."""
         if self.grasp_mode not in GRASP_MODES:
             raise ValueError(f'unknown grasp mode {self.grasp_mode!r}; the modes are {list(GRASP_MODES)}')
+        if self.hand_point_subset not in HAND_POINT_SUBSETS:
+            raise ValueError(f'unknown hand point subset {self.hand_point_subset!r}; '
+                             f'the subsets are {list(HAND_POINT_SUBSETS)}')
 
     @classmethod
     def for_mode(cls, grasp_mode: str = 'flexion', **settings) -> 'SynthesisConfig':
@@ -87,13 +100,17 @@ class SynthesisConfig:
         return cls(grasp_mode=grasp_mode, **settings)
 
     def to_dict(self) -> dict:
-        """Return the settings as plain JSON-able data."""
-        return asdict(self)
+        """Return the settings as plain JSON-able data; 'leading' is left out, as old configs have it."""
+        data = asdict(self)
+        if data['hand_point_subset'] == 'leading':
+            del data['hand_point_subset']
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> 'SynthesisConfig':
         """Rebuild settings written by ``to_dict``."""
         data = dict(data)
+        data.setdefault('hand_point_subset', 'leading')      # what configs meant before the setting existed
         nested = {'weights': EnergyWeights, 'init': InitSettings, 'anneal': AnnealSettings}
         for key, kind in nested.items():
             if key in data:

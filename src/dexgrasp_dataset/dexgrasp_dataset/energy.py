@@ -54,6 +54,15 @@ def self_penetration_energy(points: torch.Tensor, pair_mask: torch.Tensor, margi
     return ((margin - distance).clamp(min=0) * pair_mask).sum(dim=(1, 2)) / 2
 
 
+def hand_point_index(n_surface: int, config: SynthesisConfig) -> torch.Tensor:
+    """Return the indices of the surface points tested against the object (``hand_point_subset``)."""
+    n = min(config.n_hand_points, n_surface)
+    if config.hand_point_subset == 'leading':
+        step = max(1, n_surface // config.n_hand_points)
+        return torch.arange(0, n_surface, step)[:config.n_hand_points]
+    return torch.arange(n) * n_surface // n
+
+
 class GraspEnergy:
     """The energy of one hand on one object; ``__call__(config, contact_index) -> EnergyTerms``."""
 
@@ -75,9 +84,7 @@ class GraspEnergy:
         self.spen_index = torch.cat(chosen) if chosen else torch.zeros(0, dtype=torch.long)
         spen_labels = labels[self.spen_index]
         self.spen_mask = (spen_labels[:, None] != spen_labels[None, :]).to(hand_model.dtype)
-        n_surface = hand_model.surface_points_local.shape[0]
-        step = max(1, n_surface // config.n_hand_points)
-        self.hand_point_index = torch.arange(0, n_surface, step)[:config.n_hand_points]
+        self.hand_point_index = hand_point_index(hand_model.surface_points_local.shape[0], config)
 
     def contact_points(self, surface_points: torch.Tensor, contact_index: torch.Tensor) -> torch.Tensor:
         """Return the contact points (B, n, 3) picked by ``contact_index`` (B, n) among the candidates."""
