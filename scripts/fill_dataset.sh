@@ -26,14 +26,21 @@ compile=()
 if [ "${COMPILE:-1}" = 1 ]; then compile=(--compile); fi
 for seed in "$@"; do
   echo "[fill_dataset] seed $seed: scissor (Robotiq-3F), then flexion (all hands)" >&2
+  # Hand points of the penetration term (SynthesisConfig.hand_point_subset): 'even' for Barrett and
+  # Robotiq-3F, whose last finger links the old 'leading' subset never tested (kept grasps 2.5x and 1.4x);
+  # 'leading' for ShadowHand (1.3x more kept than 'even' in two A/Bs) and for EZGripper and Allegro, where
+  # both subsets are the same points (so their configs keep their tags). A/B in src/dexgrasp_dataset/README.md.
   OMP_NUM_THREADS=1 "$synthesize" --mode scissor --objects train --seeds "$seed" --batch-size 16 --steps 500 \
-    --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out" "${compile[@]}"
+    --hand-point-subset even --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out" "${compile[@]}"
   # 2000 annealing steps for the hands that converge slowly (kept grasps per CPU-second: ShadowHand 2.0x,
-  # Robotiq-3F 1.4x, Allegro 1.3x, EZGripper 0.9x but more diverse, against 500); Barrett keeps 500 (0.7x
-  # with 2000: its extra valid grasps sit deeper than the cap). A/B in src/dexgrasp_dataset/README.md.
-  OMP_NUM_THREADS=1 "$synthesize" --hands shadowhand allegro robotiq_3finger ezgripper --objects train \
-    --seeds "$seed" --batch-size 16 --steps 2000 \
+  # Robotiq-3F 1.4x, Allegro 1.3x, EZGripper 0.9x but more diverse, against 500); Barrett keeps 500 (with
+  # the 'even' subset 2000 steps give 1.5x the kept grasps in 3.4x the time).
+  OMP_NUM_THREADS=1 "$synthesize" --hands shadowhand allegro ezgripper --objects train \
+    --seeds "$seed" --batch-size 16 --steps 2000 --hand-point-subset leading \
+    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
+  OMP_NUM_THREADS=1 "$synthesize" --hands robotiq_3finger --objects train \
+    --seeds "$seed" --batch-size 16 --steps 2000 --hand-point-subset even \
     --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
   OMP_NUM_THREADS=1 "$synthesize" --hands barrett --objects train --seeds "$seed" --batch-size 16 --steps 500 \
-    --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
+    --hand-point-subset even --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
 done
