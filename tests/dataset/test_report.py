@@ -82,3 +82,16 @@ def test_backends_are_compared_on_the_pairs_made_both_ways():
     assert '| Allegro | flexion | t | 2 / 16 (12.5 %) | 200 | 4 / 16 (25.0 %) | 800 |' in table
     assert not any('| u |' in line for line in table)
     assert report.backend_table(shards[:1]) == []
+
+
+def test_configs_are_listed_with_their_steps_and_hand_points():
+    from dexgrasp_dataset.config import SynthesisConfig
+    from dexgrasp_dataset.dataset import PairCount
+    old = SynthesisConfig().to_dict()
+    del old['hand_point_subset']                               # written before the setting existed
+    new = SynthesisConfig().with_steps(2000)
+    configs = {'old': old, new.tag(): new.to_dict()}
+    count = PairCount(kept=7, configs={('flexion', 'old'): [3, 32], ('flexion', new.tag()): [4, 16]})
+    table = report.config_table({'barrett': {'pair_counts': {'contactdb+mug': count}}}, configs)
+    assert '| Barrett | flexion | old | 500 | leading | 3 / 32 (9.4 %) |' in table
+    assert f'| Barrett | flexion | {new.tag()} | 2000 | even | 4 / 16 (25.0 %) |' in table

@@ -21,6 +21,7 @@ import numpy as np
 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from .config import SynthesisConfig
 from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, kept_shards, MAX_TRAINING_PENETRATION_M, \
     pair_counts, read_index, STARVED_AFTER_TRIED
 
@@ -230,7 +231,9 @@ def markdown(summaries: dict, root: Path) -> str:
               + f'); the starved pairs hold {starved_missing} of the missing grasps.', '',
               _size_line(root), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
-    lines += backend_table(read_index(root)['shards'])
+    index = read_index(root)
+    lines += config_table(summaries, index.get('configs', {}))
+    lines += backend_table(index['shards'])
     for hand in [h for h in HAND_NAMES if h in summaries]:
         lines += [f'## {hand_spec(hand).display_name}', '',
                   f'| object | split | valid | kept | tried | missing to {TARGET_PER_PAIR} kept |',
@@ -276,6 +279,37 @@ def _mode_table(summaries: dict) -> list:
         for mode, (valid, tried, seconds) in sorted(summaries[hand]['modes'].items()):
             lines.append(f'| {hand_spec(hand).display_name} | {mode} | {valid} | {tried} | '
                          f'{100.0 * valid / max(1, tried):.1f} | {valid / max(1e-9, seconds) * 3600:.0f} |')
+    return lines + ['']
+
+
+def config_table(summaries: dict, configs: dict) -> list:
+    """Return Markdown lines: per hand, grasp mode and synthesis config, its settings and kept / tried.
+
+    ``configs``: the index's {tag: config dict}; kept and tried come from the pairs' ``PairCount.configs``.
+    """
+    rows = defaultdict(lambda: [0, 0])
+    for hand, summary in summaries.items():
+        for count in summary['pair_counts'].values():
+            for (mode, tag), (kept, tried) in count.configs.items():
+                rows[hand, mode, tag][0] += kept
+                rows[hand, mode, tag][1] += tried
+    lines = ['Per synthesis config (`configs/<tag>.json`; all objects): annealing steps, the hand points of '
+             'the penetration term (`hand_point_subset`, see the dataset README) and the grasps kept.', '',
+             '| hand | grasp mode | config | steps | hand points | kept / tried |',
+             '|---|---|---|---|---|---|']
+
+    def settings(tag):
+        config = SynthesisConfig.from_dict(configs[tag]) if tag in configs else None
+        return (config.anneal.n_steps, config.hand_point_subset) if config else ('?', '?')
+
+    def order(key):
+        return hand_spec(key[0]).class_id, key[1], str(settings(key[2])), str(key[2])
+
+    for hand, mode, tag in sorted(rows, key=order):
+        kept, tried = rows[hand, mode, tag]
+        steps, subset = settings(tag)
+        lines.append(f'| {hand_spec(hand).display_name} | {mode} | {tag} | {steps} | {subset} | '
+                     f'{kept} / {tried} ({100 * kept / max(1, tried):.1f} %) |')
     return lines + ['']
 
 
