@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ros_handshake import handshake
+
 ROOT = Path(__file__).resolve().parents[2]
 EXECUTABLE = ROOT / 'install' / 'dexgrasp_affordance' / 'lib' / 'dexgrasp_affordance' / 'affordance_node'
 DOMAIN_ID = '42'  # 40-49 belong to the affordance tests; other packages' tests use other domains
@@ -49,29 +51,10 @@ def client_node(ros_env, node_process):
     while not client.wait_for_service(timeout_sec=1.0):
         assert node_process.poll() is None, 'affordance_node exited during start-up'
         assert time.monotonic() < deadline, 'service /dexgrasp/segment_affordance did not appear in 60 s'
-    _handshake(node, client, deadline=time.monotonic() + 60.0)
+    handshake(node, client, SegmentAffordance.Request(cloud=_cloud(np.zeros((0, 3), np.float32)), text=''))
     yield node, client
     node.destroy_node()
     rclpy.try_shutdown()
-
-
-def _handshake(node, client, deadline):
-    """Send a cheap request until one is answered, so that the tests' own requests go over a matched pair.
-
-    wait_for_service() only knows that the request reader matched; Fast DDS drops a response whose
-    reader the service has not matched within 100 ms (ros2/rmw_fastrtps#390), which a loaded machine
-    can hit on the very first call. The answer's content is not checked here: the tests do that.
-    """
-    import rclpy
-    from dexgrasp_msgs.srv import SegmentAffordance
-    empty = SegmentAffordance.Request(cloud=_cloud(np.zeros((0, 3), np.float32)), text='')
-    while time.monotonic() < deadline:
-        future = client.call_async(empty)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=5.0)
-        if future.done():
-            return
-        client.remove_pending_request(future)
-    raise AssertionError('affordance_node did not answer a request within 60 s of its service appearing')
 
 
 def _cloud(points, frame='camera_optical'):

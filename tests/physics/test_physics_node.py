@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from node_process import physics_node_process
+from ros_handshake import handshake
 
 DOMAIN_ID = '53'
 
@@ -16,6 +17,7 @@ def node_client(cache_dir):
         node = rclpy.create_node('physics_test_client')
         client = node.create_client(ValidateGrasps, '/dexgrasp/validate_grasps')
         assert client.wait_for_service(timeout_sec=60.0), 'physics_node did not come up'
+        handshake(node, client, ValidateGrasps.Request())
         yield node, client
         node.destroy_node()
         rclpy.shutdown()

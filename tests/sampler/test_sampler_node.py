@@ -7,6 +7,8 @@ import time
 import numpy as np
 import pytest
 
+from ros_handshake import handshake
+
 ROOT = Path(__file__).resolve().parents[2]
 EXECUTABLE = ROOT / 'install' / 'dexgrasp_sampler' / 'lib' / 'dexgrasp_sampler' / 'sampler_node'
 DOMAIN_ID = '64'
@@ -33,6 +35,7 @@ def node_client(trained):
             if process.poll() is not None or time.monotonic() > deadline:
                 process.kill()
                 pytest.fail(f'sampler_node did not come up:\n{process.communicate()[0]}')
+        handshake(node, client, SampleGrasps.Request(request_id='handshake'))
         yield node, client
     finally:
         node.destroy_node()
