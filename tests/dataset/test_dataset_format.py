@@ -180,6 +180,15 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
         assert named in capsys.readouterr().err
 
 
+def test_a_run_counts_the_shards_a_killed_run_left_out_of_the_index(tmp_path, capsys):
+    full = _all_valid(_random_grasps('ezgripper', n=4, seed=1))
+    write_shard(tmp_path, full, dict(_metadata(full, True), n_valid=4))      # no index yet, as after a kill
+    assert not (tmp_path / 'index.json').exists()
+    assert cli.main(['--hands', 'ezgripper', '--objects', 'contactdb+cube_small', '--seeds', '1',
+                     '--batch-size', '2', '--steps', '2', '--out', str(tmp_path), '--fill-to', '4']) == 0
+    assert 'left out 1 pairs holding 4 kept grasps' in capsys.readouterr().err
+
+
 def _write_version_1(root, grasps, metadata):
     """Write a shard as the version 1 code did: a float64 GraspSet file (format 1) and its metadata .json."""
     stem = root / grasps.hand / f'{grasps.object_name}__seed{metadata["seed"]}'

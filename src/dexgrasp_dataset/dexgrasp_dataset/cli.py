@@ -55,6 +55,7 @@ def _hands(names: list | None, mode: str) -> list:
 
 
 _IN_PROCESS_VALIDATOR = None
+INDEX_REFRESH_S = 60.0      # how often a run rebuilds index.json while shards come in (_IndexRefresh)
 
 
 def _worker_validator():
@@ -133,6 +134,8 @@ def main(argv=None) -> int:
     except ValueError as error:
         print(error, file=sys.stderr)
         return 2
+    if args.out.is_dir():
+        rebuild_index(args.out)        # the fill and starved judgements read it; a killed run left it behind
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period),
                      hand_point_subset=args.hand_point_subset)
@@ -143,15 +146,16 @@ def main(argv=None) -> int:
             if not shard_done(args.out, hand, obj, seed, args.mode)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
+    refresh = _IndexRefresh(args.out)
     with tqdm(total=len(jobs), unit='shard') as bar:
         if args.workers > 1 and len(jobs) > 1:
             context = multiprocessing.get_context('spawn')
             with context.Pool(args.workers) as pool:
                 for metadata in pool.imap_unordered(partial(_run_job, in_pool=True), jobs):
-                    _report(bar, metadata, args.out)
+                    _report(bar, metadata, refresh)
         else:
             for job in jobs:
-                _report(bar, _run_job(job), args.out)
+                _report(bar, _run_job(job), refresh)
     rebuild_index(args.out)
     print(f'done in {time.perf_counter() - started:.0f} s', file=sys.stderr)
     return 0
@@ -184,8 +188,26 @@ def _pairs_to_fill(objects: list, hands: list, args, config_tag: str) -> list:
     return chosen
 
 
-def _report(bar, metadata: dict, out) -> None:
-    rebuild_index(out)
+class _IndexRefresh:
+    """Rebuild the index at most every ``INDEX_REFRESH_S`` while shards come in.
+
+    A rebuild reads every shard's header (about 0.8 s at 4300 shards): once per shard it took a fifth of
+    a core when Barrett shards finished every 4 s. The shards are the truth; the run rebuilds at its end
+    and the next run at its start, so an interrupted run leaves no shard out of the index for long.
+    """
+
+    def __init__(self, root):
+        self.root = root
+        self.last = time.monotonic()
+
+    def __call__(self) -> None:
+        if time.monotonic() - self.last >= INDEX_REFRESH_S:
+            rebuild_index(self.root)
+            self.last = time.monotonic()
+
+
+def _report(bar, metadata: dict, refresh: _IndexRefresh) -> None:
+    refresh()
     valid = metadata['n_valid'] if metadata['validated'] else 'unvalidated'
     bar.set_postfix_str(f"{metadata['hand']}/{metadata['object']}: {metadata['n_candidate_ok']}/"
                         f"{metadata['n_tried']} ok, valid {valid}, {metadata['seconds']:.0f} s")
