@@ -136,9 +136,9 @@ def main(argv=None) -> int:
         return 2
     if args.out.is_dir():
         rebuild_index(args.out)        # the fill and starved judgements read it; a killed run left it behind
-    config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size).with_steps(args.steps)
-    config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period),
-                     hand_point_subset=args.hand_point_subset)
+    config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size,
+                                      hand_point_subset=args.hand_point_subset).with_steps(args.steps)
+    config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
     pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag())
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs

@@ -62,6 +62,7 @@ class AnnealSettings:
 # never tested: 5 Barrett and 10 Robotiq-3F finger links could sink into the object unpenalized. Configs
 # written before this setting existed mean 'leading' (``from_dict``), so their shards can be reproduced.
 HAND_POINT_SUBSETS = ('even', 'leading')
+LEGACY_HAND_POINT_SUBSET = 'leading'   # what a config without the setting means
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,7 @@ class SynthesisConfig:
     def to_dict(self) -> dict:
         """Return the settings as plain JSON-able data; 'leading' is left out, as old configs have it."""
         data = asdict(self)
-        if data['hand_point_subset'] == 'leading':
+        if data['hand_point_subset'] == LEGACY_HAND_POINT_SUBSET:
             del data['hand_point_subset']
         return data
 
@@ -110,7 +111,7 @@ class SynthesisConfig:
     def from_dict(cls, data: dict) -> 'SynthesisConfig':
         """Rebuild settings written by ``to_dict``."""
         data = dict(data)
-        data.setdefault('hand_point_subset', 'leading')      # what configs meant before the setting existed
+        data.setdefault('hand_point_subset', LEGACY_HAND_POINT_SUBSET)
         nested = {'weights': EnergyWeights, 'init': InitSettings, 'anneal': AnnealSettings}
         for key, kind in nested.items():
             if key in data:

@@ -298,16 +298,17 @@ def config_table(summaries: dict, configs: dict) -> list:
              '| hand | grasp mode | config | steps | hand points | kept / tried |',
              '|---|---|---|---|---|---|']
 
-    def settings(tag):
-        config = SynthesisConfig.from_dict(configs[tag]) if tag in configs else None
-        return (config.anneal.n_steps, config.hand_point_subset) if config else ('?', '?')
+    settings = defaultdict(lambda: ('?', '?'))       # tag -> (steps, hand point subset)
+    for tag, data in configs.items():
+        config = SynthesisConfig.from_dict(data)
+        settings[tag] = (config.anneal.n_steps, config.hand_point_subset)
 
     def order(key):
-        return hand_spec(key[0]).class_id, key[1], str(settings(key[2])), str(key[2])
+        return hand_spec(key[0]).class_id, key[1], str(settings[key[2]]), str(key[2])
 
     for hand, mode, tag in sorted(rows, key=order):
         kept, tried = rows[hand, mode, tag]
-        steps, subset = settings(tag)
+        steps, subset = settings[tag]
         lines.append(f'| {hand_spec(hand).display_name} | {mode} | {tag} | {steps} | {subset} | '
                      f'{kept} / {tried} ({100 * kept / max(1, tried):.1f} %) |')
     return lines + ['']
