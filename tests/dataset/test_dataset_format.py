@@ -10,7 +10,7 @@ from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 from dexgrasp_dataset import cli, migrate
 from dexgrasp_dataset.config import SynthesisConfig
 from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
-    pair_counts, read_index, rebuild_index, shard_done, write_shard
+    pair_counts, read_index, rebuild_index, shard_done, shard_kept_alone, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
 from dexgrasp_dataset.validation import validate
 
@@ -178,6 +178,31 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
         with pytest.raises(SystemExit):
             cli.main(args + bad)
         assert named in capsys.readouterr().err
+
+
+def test_a_shard_counts_its_kept_grasps_alone(tmp_path):
+    grasps = _random_grasps('ezgripper', n=4, seed=1)
+    repeat = _perturbed(grasps, 0, translation_m=0.0005)                # the same grasp as the first one
+    shard = _all_valid(GraspSet.concatenate([grasps, repeat]))
+    shard.extras['physics_penetration_m'] = np.array([0.0, 0.0, 0.0, 0.02, 0.0])   # one over the 10 mm cap
+    write_shard(tmp_path, shard, _metadata(shard, True))
+    assert shard_kept_alone(tmp_path, _metadata(shard, True)) == 3
+    rebuild_index(tmp_path)
+    assert pair_counts(tmp_path)['ezgripper', 'contactdb+cube_small'].kept == 3
+
+
+@pytest.mark.parametrize('workers', [1, 2])
+def test_the_later_seeds_of_a_pair_that_fills_during_the_run_are_left_out(workers):
+    jobs = [{'pair': 'a', 'seed': seed} for seed in range(6)] + [{'pair': 'b', 'seed': 0}]
+    done = []
+
+    def full(job):                                          # full after two finished shards of its pair
+        return sum(finished['pair'] == job['pair'] for finished in done) >= 2
+
+    cli._run_jobs(jobs, workers, done.append, full, run=dict)   # dict(job, in_pool=True): picklable
+    seeds_of_a = [job['seed'] for job in done if job['pair'] == 'a']
+    assert 2 <= len(seeds_of_a) <= 1 + workers              # the ones in flight when it filled may finish
+    assert [job['seed'] for job in done if job['pair'] == 'b'] == [0]
 
 
 def test_a_run_counts_the_shards_a_killed_run_left_out_of_the_index(tmp_path, capsys):

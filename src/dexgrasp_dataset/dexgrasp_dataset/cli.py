@@ -5,14 +5,17 @@ Example (2 hands x 2 training objects, 32 candidates each, 2 worker processes)::
     synthesize_grasps --hands allegro ezgripper --objects contactdb+apple ycb+baseball \\
         --batch-size 32 --steps 300 --workers 2 --out src/dexgrasp_dataset/data --gallery
 
-Shards already on disk are skipped; every shard is written atomically and index.json is rebuilt after
-each, so an interrupted run continues where it stopped. ``--seeds`` adds further shards per pair.
+Shards already on disk are skipped; every shard is written atomically and index.json is rebuilt at the
+start, at most once a minute and at the end, so an interrupted run continues where it stopped. ``--seeds``
+adds further shards per pair.
 ``--mode scissor`` synthesizes scissor grasps (Robotiq-3F: small objects pinched between fingers B and C)
 into their own shards; without ``--hands`` it takes the hands that have the mode.
 
 To fill the dataset towards a target, ``--fill-to 100`` leaves out the pairs that already hold 100 grasps
 training keeps, and ``--min-yield 0.02`` the pairs where fewer than 2 % of this mode's candidates became
-kept grasps over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those)::
+kept grasps over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those). With several
+seeds, a pair's later seeds are left out once its finished shards reach the target (the shards in
+flight then still finish)::
 
     synthesize_grasps --objects train --seeds 12 --fill-to 100 --min-yield 0.02 --workers 2
 """
@@ -22,6 +25,7 @@ from functools import partial
 import multiprocessing
 import os
 from pathlib import Path
+import queue
 import sys
 import time
 
@@ -30,7 +34,7 @@ from dexgrasp_hands.objects import multidex_split
 
 from .config import HAND_POINT_SUBSETS, SynthesisConfig
 from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
-    shard_stem, STARVED_AFTER_TRIED, write_shard
+    shard_kept_alone, shard_stem, STARVED_AFTER_TRIED, write_shard
 from .optimizer import cpp_compiler
 
 
@@ -139,7 +143,8 @@ def main(argv=None) -> int:
     config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size,
                                       hand_point_subset=args.hand_point_subset).with_steps(args.steps)
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
-    pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag())
+    counts = pair_counts(args.out) if args.fill_to is not None or args.min_yield is not None else {}
+    pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag(), counts)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs
             for seed in args.seeds
@@ -147,21 +152,79 @@ def main(argv=None) -> int:
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
     refresh = _IndexRefresh(args.out)
+    tally = _FillTally(args.out, args.fill_to, counts)
     with tqdm(total=len(jobs), unit='shard') as bar:
-        if args.workers > 1 and len(jobs) > 1:
-            context = multiprocessing.get_context('spawn')
-            with context.Pool(args.workers) as pool:
-                for metadata in pool.imap_unordered(partial(_run_job, in_pool=True), jobs):
-                    _report(bar, metadata, refresh)
-        else:
-            for job in jobs:
-                _report(bar, _run_job(job), refresh)
+        def finished(metadata):
+            tally.add(metadata)
+            _report(bar, metadata, refresh)
+
+        def full(job):                 # a pair that reached --fill-to during this run: its later seeds go
+            if tally.full(job[0], job[1]):
+                bar.total -= 1
+                return True
+            return False
+
+        _run_jobs(jobs, args.workers, finished, full)
     rebuild_index(args.out)
+    if tally.left_out:
+        print(f'left out {tally.left_out} shards of pairs that reached {args.fill_to} kept grasps during '
+              f'the run', file=sys.stderr)
     print(f'done in {time.perf_counter() - started:.0f} s', file=sys.stderr)
     return 0
 
 
-def _pairs_to_fill(objects: list, hands: list, args, config_tag: str) -> list:
+def _run_jobs(jobs: list, workers: int, finished, skip, run=_run_job) -> None:
+    """Run ``run(job)`` for each job on ``workers`` processes, and ``finished(result)`` as each ends.
+
+    A job is handed to a worker only when one is free, and ``skip(job)`` is asked then, so that it can
+    judge by the jobs finished so far (``--fill-to`` with several seeds per pair).
+    """
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            if not skip(job):
+                finished(run(job))
+        return
+    results = queue.SimpleQueue()
+    pending = iter(jobs)
+    running = 0
+    with multiprocessing.get_context('spawn').Pool(workers) as pool:
+        while True:
+            while running < workers:
+                job = next((job for job in pending if not skip(job)), None)
+                if job is None:
+                    break
+                pool.apply_async(partial(run, in_pool=True), (job,), callback=results.put,
+                                 error_callback=results.put)
+                running += 1
+            if running == 0:
+                return
+            result = results.get()
+            running -= 1
+            if isinstance(result, BaseException):
+                raise result
+            finished(result)
+
+
+class _FillTally:
+    """Kept grasps per pair: as counted at the start of the run, plus the shards finished since."""
+
+    def __init__(self, root, fill_to: int | None, counts: dict):
+        self.root, self.fill_to, self.left_out = root, fill_to, 0
+        self.kept = {pair: count.kept for pair, count in counts.items()}
+
+    def add(self, metadata: dict) -> None:
+        if self.fill_to is not None:
+            pair = (metadata['hand'], metadata['object'])
+            self.kept[pair] = self.kept.get(pair, 0) + shard_kept_alone(self.root, metadata)
+
+    def full(self, hand: str, object_name: str) -> bool:
+        if self.fill_to is None or self.kept.get((hand, object_name), 0) < self.fill_to:
+            return False
+        self.left_out += 1
+        return True
+
+
+def _pairs_to_fill(objects: list, hands: list, args, config_tag: str, counts: dict) -> list:
     """Return the (object, hand) pairs to run, leaving out (and naming) full ones and starved ones.
 
     Starved is judged on the shards of this config (``config_tag``): a pair given up at 500 annealing
@@ -170,7 +233,6 @@ def _pairs_to_fill(objects: list, hands: list, args, config_tag: str) -> list:
     pairs = [(obj, hand) for obj in objects for hand in hands]
     if args.fill_to is None and args.min_yield is None:
         return pairs
-    counts = pair_counts(args.out)
     full, starved, chosen = [], [], []
     for obj, hand in pairs:
         count = counts.get((hand, obj), PairCount())

@@ -347,6 +347,20 @@ def _kept(grasps: GraspSet, validated: bool, max_penetration_m: float | None) ->
     return keep
 
 
+def shard_kept_alone(root, metadata: dict,
+                     max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M) -> int:
+    """Return how many grasps of one written shard training keeps, counting no repeats of other shards.
+
+    An upper bound of what the shard adds to its pair: ``kept_shards`` also leaves out the grasps that
+    repeat an earlier shard's (rare: 26 of 16,945 on the training objects of the committed dataset).
+    """
+    stem = shard_stem(metadata['hand'], metadata['object'], int(metadata['seed']),
+                      metadata.get('grasp_mode', 'flexion'))
+    grasps = GraspSet.load(Path(root) / f'{stem}.npz')
+    grasps = grasps.subset(_kept(grasps, bool(metadata['validated']), max_penetration_m))
+    return int(distinct_mask(grasps).sum())
+
+
 def load_dataset(root, hands=None, objects=None, split=None, include_unvalidated: bool = False,
                  max_penetration_m: float | None = MAX_TRAINING_PENETRATION_M,
                  distinct: bool = True) -> GraspDataset:
