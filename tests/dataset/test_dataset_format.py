@@ -10,7 +10,7 @@ from dexgrasp_hands.grasp_set import GraspSet, read_metadata
 from dexgrasp_dataset import cli, migrate
 from dexgrasp_dataset.config import SynthesisConfig
 from dexgrasp_dataset.dataset import DISTINCT_TOLERANCE, distinct_mask, load_dataset, load_grasp_sets, \
-    pair_counts, read_index, rebuild_index, shard_done, shard_kept_alone, write_shard
+    pair_counts, read_index, rebuild_index, shard_done, shard_kept_alone, unused_seeds, write_shard
 from dexgrasp_dataset.synthesis import cached_hand_model
 from dexgrasp_dataset.validation import validate
 
@@ -175,6 +175,24 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     assert '2 shards to make' in capsys.readouterr().err
     assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 1)
     for bad, named in ((['--fill-to', '0'], '--fill-to 0'), (['--min-yield', '2'], '--min-yield 2.0')):
+        with pytest.raises(SystemExit):
+            cli.main(args + bad)
+        assert named in capsys.readouterr().err
+
+
+def test_new_seeds_give_each_pair_its_own_next_unused_seeds(tmp_path, capsys):
+    for seed in (0, 1, 3):                                  # ezgripper ran ahead, with a gap at seed 2
+        grasps = _random_grasps('ezgripper', n=2, seed=seed)
+        write_shard(tmp_path, grasps, dict(_metadata(grasps, False), seed=seed))
+    assert unused_seeds(tmp_path, 'ezgripper', 'contactdb+cube_small', 2) == [2, 4]
+    assert unused_seeds(tmp_path, 'ezgripper', 'contactdb+cube_small', 1, 'scissor') == [0]
+    args = ['--hands', 'ezgripper', 'barrett', '--objects', 'contactdb+cube_small', '--new-seeds', '1',
+            '--batch-size', '2', '--steps', '2', '--out', str(tmp_path)]
+    assert cli.main(args) == 0
+    assert '2 shards to make' in capsys.readouterr().err
+    assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 2)
+    assert shard_done(tmp_path, 'barrett', 'contactdb+cube_small', 0)
+    for bad, named in ((['--new-seeds', '0'], '--new-seeds 0'), (['--seeds', '5'], 'not allowed with')):
         with pytest.raises(SystemExit):
             cli.main(args + bad)
         assert named in capsys.readouterr().err

@@ -15,9 +15,10 @@ To fill the dataset towards a target, ``--fill-to 100`` leaves out the pairs tha
 training keeps, and ``--min-yield 0.02`` the pairs where fewer than 2 % of this mode's candidates became
 kept grasps over at least ``STARVED_AFTER_TRIED`` tries (more seeds will not fill those). With several
 seeds, a pair's later seeds are left out once its finished shards reach the target (the shards in
-flight then still finish)::
+flight then still finish). ``--new-seeds 1`` gives each pair its own next unused seed instead of one
+seed for all, so pairs whose seeds ran ahead and pairs that lag both move on::
 
-    synthesize_grasps --objects train --seeds 12 --fill-to 100 --min-yield 0.02 --workers 2
+    synthesize_grasps --objects train --new-seeds 1 --fill-to 100 --min-yield 0.02 --workers 2
 """
 import argparse
 from dataclasses import replace
@@ -34,7 +35,7 @@ from dexgrasp_hands.objects import multidex_split
 
 from .config import HAND_POINT_SUBSETS, SynthesisConfig
 from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
-    shard_kept_alone, shard_stem, STARVED_AFTER_TRIED, write_shard
+    shard_kept_alone, shard_stem, STARVED_AFTER_TRIED, unused_seeds, write_shard
 from .optimizer import cpp_compiler
 
 
@@ -98,7 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='grasp mode: which joints close the grasp (default flexion; HandSpec)')
     parser.add_argument('--objects', nargs='+', default=['train'],
                         help="object names, or 'train', 'test', 'all' (MultiDex split); default train")
-    parser.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
+    seeds.add_argument('--new-seeds', type=int, metavar='K',
+                       help="one shard for each of a pair's K smallest seeds with no shard of this mode yet")
     parser.add_argument('--batch-size', type=int, default=SynthesisConfig.batch_size)
     parser.add_argument('--steps', type=int, default=SynthesisConfig().anneal.n_steps)
     parser.add_argument('--annealing-period', type=int, default=SynthesisConfig().anneal.annealing_period,
@@ -127,6 +131,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.fill_to is not None and args.fill_to < 1:
         parser.error(f'--fill-to {args.fill_to}: give a target of at least 1 kept grasp per pair')
+    if args.new_seeds is not None and args.new_seeds < 1:
+        parser.error(f'--new-seeds {args.new_seeds}: give at least 1 seed per pair')
     if args.min_yield is not None and not 0.0 < args.min_yield <= 1.0:
         parser.error(f'--min-yield {args.min_yield}: give a fraction of the candidates, in (0, 1]')
     if args.compile and cpp_compiler() is None:
@@ -147,8 +153,7 @@ def main(argv=None) -> int:
     pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag(), counts)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs
-            for seed in args.seeds
-            if not shard_done(args.out, hand, obj, seed, args.mode)]
+            for seed in _seeds_of(args, hand, obj)]
     print(f'{len(jobs)} shards to make under {args.out} (config {config.tag()})', file=sys.stderr)
     started = time.perf_counter()
     refresh = _IndexRefresh(args.out)
@@ -171,6 +176,13 @@ def main(argv=None) -> int:
               f'the run', file=sys.stderr)
     print(f'done in {time.perf_counter() - started:.0f} s', file=sys.stderr)
     return 0
+
+
+def _seeds_of(args, hand: str, object_name: str) -> list:
+    """Return a pair's seeds to run: its next unused ones (``--new-seeds``), else ``--seeds`` not on disk."""
+    if args.new_seeds is not None:
+        return unused_seeds(args.out, hand, object_name, args.new_seeds, args.mode)
+    return [seed for seed in args.seeds if not shard_done(args.out, hand, object_name, seed, args.mode)]
 
 
 def _run_jobs(jobs: list, workers: int, finished, skip, run=_run_job) -> None:

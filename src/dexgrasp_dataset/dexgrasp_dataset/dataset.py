@@ -118,6 +118,20 @@ def shard_done(root, hand: str, object_name: str, seed: int, grasp_mode: str = '
     return (Path(root) / f'{shard_stem(hand, object_name, seed, grasp_mode)}.npz').exists()
 
 
+def unused_seeds(root, hand: str, object_name: str, count: int, grasp_mode: str = 'flexion') -> list:
+    """Return the ``count`` smallest seeds (from 0) that have no shard of this pair and mode on disk.
+
+    ``synthesize_grasps --new-seeds`` extends every pair by its own next seeds, so pairs whose seeds ran
+    ahead (Barrett, cheap at 500 steps) and pairs that lag need no seed bookkeeping by hand.
+    """
+    seeds, seed = [], 0
+    while len(seeds) < count:
+        if not shard_done(root, hand, object_name, seed, grasp_mode):
+            seeds.append(seed)
+        seed += 1
+    return seeds
+
+
 def shard_paths(root) -> list:
     """Return the shard files under ``root``, sorted ('[!.]': not a temporary being written)."""
     return sorted(Path(root).glob('*/[!.]*__seed*.npz'))
