@@ -64,6 +64,8 @@ class ObjectPhysics:
 
     density_kg_m3: float = 500.0          # a plastic / wooden household object; mass follows its volume
     sliding_friction: float = 1.0         # MuJoCo's default; Isaac Gym's default is 1.0 as well
+    # MuJoCo reads these two only for contacts with condim 4 / 6; the scene keeps the default condim 3
+    # (sliding only). A condim 4/6 trial on the starved pairs: scripts/contact_model_trial.py.
     torsional_friction: float = 0.005
     rolling_friction: float = 0.0001
 

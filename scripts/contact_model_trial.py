@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""Would another MuJoCo contact model hold a starved pair's grasps? A diagnostic, not part of the pipeline.
+
+Synthesizes one shard of candidates for HAND on OBJECT (the 2000-step flexion config of
+``scripts/fill_dataset.sh``, at a seed far from the dataset's), validates them with the shipped Physics
+Discriminator (``condim`` 3: sliding friction only), then again with every geom's ``condim`` set to 4
+(adds torsional friction) and 6 (adds rolling friction), and prints the verdicts and displacements. Nothing
+is written to the dataset. The shipped discriminator is left as it is: every dataset figure is judged by it.
+
+    source scripts/env.sh && python3 scripts/contact_model_trial.py ezgripper ycb+hammer --seed 9000
+"""
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from dexgrasp_dataset.config import SynthesisConfig
+from dexgrasp_dataset.optimizer import optimize_grasps
+from dexgrasp_dataset.synthesis import cached_hand_model, cached_object_field, result_to_grasps, shard_seed
+import dexgrasp_physics.scene as scene
+import dexgrasp_physics.workers as workers
+from dexgrasp_physics.validator import PhysicsValidator, validate_grasp_set
+
+
+def _arguments():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('hand')
+    parser.add_argument('object', help="MultiDex object name, e.g. 'ycb+cracker_box'")
+    parser.add_argument('--seed', type=int, default=9000)
+    parser.add_argument('--hand-point-subset', choices=('even', 'leading'), default='leading')
+    parser.add_argument('--condims', type=int, nargs='+', default=[3, 4, 6])
+    return parser.parse_args()
+
+
+def candidates(hand: str, object_name: str, seed: int, subset: str):
+    """Return one shard's optimized, unvalidated grasps."""
+    torch.set_num_threads(1)
+    config = SynthesisConfig.for_mode('flexion', batch_size=16, hand_point_subset=subset).with_steps(2000)
+    hand_model = cached_hand_model(hand, 1024)
+    field = cached_object_field(object_name, config.n_object_points, config.n_object_penetration_points,
+                                config.object_sdf_grid)
+    started = time.perf_counter()
+    result = optimize_grasps(hand_model, field, config, seed=shard_seed(hand_model.name, object_name, seed),
+                             compiled=True)
+    print(f'{hand} on {object_name}, seed {seed}: {config.batch_size} candidates optimized in '
+          f'{time.perf_counter() - started:.0f} s', flush=True)
+    return result_to_grasps(hand_model, field, result, config)
+
+
+def with_condim(condim: int):
+    """Make every scene built from now on use ``condim`` for all its geoms (the hand's and the object's)."""
+    shipped = scene.build_grasp_spec.__wrapped__ if hasattr(scene.build_grasp_spec, '__wrapped__') \
+        else scene.build_grasp_spec
+
+    def build(hand, pieces, params):
+        spec = shipped(hand, pieces, params)
+        for geom in spec.geoms:
+            geom.condim = condim
+        return spec
+    build.__wrapped__ = shipped
+    scene.build_grasp_spec = build
+    workers._SCENES.clear()          # scenes are cached per process: rebuild them with the new condim
+
+
+def main() -> int:
+    """Validate one shard of candidates under each contact dimensionality."""
+    args = _arguments()
+    grasps = candidates(args.hand, args.object, args.seed, args.hand_point_subset)
+    for condim in args.condims:
+        with_condim(condim)
+        judged = validate_grasp_set(grasps, args.object, PhysicsValidator(workers=1))
+        valid = np.asarray(judged.extras['valid'], dtype=bool)
+        worst_cm = 100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1).max(axis=1)
+        held = (100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1) <= 2).sum(axis=1)
+        print(f'  condim {condim}: valid {valid.sum()}/{len(grasps)}; directions held per grasp '
+              f'{held.tolist()}; worst displacement (cm) {np.round(worst_cm, 1).tolist()}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
