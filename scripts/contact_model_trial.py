@@ -6,20 +6,28 @@ Synthesizes one shard of candidates for HAND on OBJECT (the 2000-step flexion co
 Discriminator (``condim`` 3: sliding friction only), then again with every geom's ``condim`` set to 4
 (adds torsional friction) and 6 (adds rolling friction), and prints the verdicts and displacements. Nothing
 is written to the dataset. The shipped discriminator is left as it is: every dataset figure is judged by it.
+With ``--forces`` it also prints, per candidate, the normal force each hand body presses on the object
+after settling (shipped discriminator), and how far the refinement moved the wrist; ``--no-refinement``
+judges with the contact-aware refinement off.
 
     source scripts/env.sh && python3 scripts/contact_model_trial.py ezgripper ycb+hammer --seed 9000
 """
 import argparse
+from dataclasses import replace
 import time
 
+import mujoco
 import numpy as np
 import torch
 
 from dexgrasp_dataset.config import SynthesisConfig
 from dexgrasp_dataset.optimizer import optimize_grasps
 from dexgrasp_dataset.synthesis import cached_hand_model, cached_object_field, result_to_grasps, shard_seed
+from dexgrasp_hands.objects import load_object
 import dexgrasp_physics.scene as scene
 import dexgrasp_physics.workers as workers
+from dexgrasp_physics.params import PhysicsParams
+from dexgrasp_physics.scene import GraspScene
 from dexgrasp_physics.validator import PhysicsValidator, validate_grasp_set
 
 
@@ -30,6 +38,9 @@ def _arguments():
     parser.add_argument('--seed', type=int, default=9000)
     parser.add_argument('--hand-point-subset', choices=('even', 'leading'), default='leading')
     parser.add_argument('--condims', type=int, nargs='+', default=[3, 4, 6])
+    parser.add_argument('--forces', action='store_true',
+                        help='print the settled contact forces per hand body')
+    parser.add_argument('--no-refinement', action='store_true', help='judge without the refinement')
     return parser.parse_args()
 
 
@@ -63,13 +74,47 @@ def with_condim(condim: int):
     workers._SCENES.clear()          # scenes are cached per process: rebuild them with the new condim
 
 
+def settled_forces(scene: GraspScene, config: np.ndarray, target: np.ndarray, params: PhysicsParams) -> dict:
+    """Return {hand body: summed normal force (N) on the object} after the discriminator's settling phase."""
+    scene.reset(config, target)
+    mujoco.mj_step(scene.model, scene.data, nstep=params.settle_steps * params.solver.substeps)
+    forces, wrench = {}, np.zeros(6)
+    for i in range(scene.data.ncon):
+        bodies = scene.model.geom_bodyid[scene.data.contact.geom[i]]
+        if scene.object_body in bodies:
+            mujoco.mj_contactForce(scene.model, scene.data, i, wrench)
+            hand_body = scene.model.body(int(bodies[bodies != scene.object_body][0])).name
+            forces[hand_body] = round(forces.get(hand_body, 0.0) + float(wrench[0]), 1)
+    return forces
+
+
+def print_forces(grasps, object_name: str) -> None:
+    """Print per candidate: directions held, the settled normal forces, the refinement's wrist step."""
+    validator, params = PhysicsValidator(workers=1), PhysicsParams()
+    target = validator.prepare_object(mesh=load_object(object_name).mesh)
+    judged, details = validator.validate(grasps, target)
+    hand_model = validator.hand_model(grasps.hand)
+    scene = GraspScene.build(hand_model.name, tuple(hand_model.joint_names), target.pieces, params)
+    held = (np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1) <= params.threshold_m).sum(1)
+    for i in range(len(grasps)):
+        wrist_mm = 1000 * np.linalg.norm(details.refined_config[i, :3] - details.initial_config[i, :3])
+        forces = settled_forces(scene, details.initial_config[i], details.refined_config[i], params)
+        print(f'  {i:2d}: held {held[i]} of 6, refinement moved the wrist {wrist_mm:.1f} mm, '
+              f'normal force (N) {forces}', flush=True)
+
+
 def main() -> int:
     """Validate one shard of candidates under each contact dimensionality."""
     args = _arguments()
     grasps = candidates(args.hand, args.object, args.seed, args.hand_point_subset)
+    if args.forces:
+        print_forces(grasps, args.object)
+    params = PhysicsParams()
+    if args.no_refinement:
+        params = replace(params, refinement=replace(params.refinement, enabled=False))
     for condim in args.condims:
         with_condim(condim)
-        judged = validate_grasp_set(grasps, args.object, PhysicsValidator(workers=1))
+        judged = validate_grasp_set(grasps, args.object, PhysicsValidator(params, workers=1))
         valid = np.asarray(judged.extras['valid'], dtype=bool)
         worst_cm = 100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1).max(axis=1)
         held = (100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1) <= 2).sum(axis=1)
