@@ -5,7 +5,8 @@
 # seeds ran ahead (Barrett) or lag need no seed bookkeeping. Per round, the cheapest kept grasps first:
 # Robotiq-3F scissor grasps, Barrett (500 annealing steps), then Robotiq-3F, ShadowHand, Allegro and
 # EZGripper flexion grasps (2000 steps). Pairs that already hold 100 are left out, and so are pairs whose
-# candidates in that mode came out valid too rarely (--min-yield, judged after 64 tries of the config).
+# candidates in that mode came out valid too rarely (--min-yield, judged after 64 tries of the config; 0.02
+# for scissor grasps too: at 7 s a shard even 2 % is cheaper than flexion, dataset README).
 # Interruptible: every finished shard stays; run it again and each pair goes on from its next unused seed.
 #
 # Env: WORKERS (default 2), OUT (default src/dexgrasp_dataset/data), INSTALL (default install/: a copy of
@@ -35,7 +36,7 @@ for round in $(seq "$rounds"); do
   # 'leading' for ShadowHand (1.3x more kept than 'even' in two A/Bs) and for EZGripper and Allegro, where
   # both subsets are the same points (so their configs keep their tags). A/B in src/dexgrasp_dataset/README.md.
   OMP_NUM_THREADS=1 "$synthesize" --mode scissor --objects train --new-seeds 1 --batch-size 16 --steps 500 \
-    --hand-point-subset even --fill-to 100 --min-yield 0.1 --workers "$workers" --out "$out" "${compile[@]}"
+    --hand-point-subset even --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"
   # Barrett first: its kept grasps are the cheapest now (500 steps).
   OMP_NUM_THREADS=1 "$synthesize" --hands barrett --objects train --new-seeds 1 --batch-size 16 --steps 500 \
     --hand-point-subset even --fill-to 100 --min-yield 0.02 --workers "$workers" --out "$out" "${compile[@]}"

@@ -26,7 +26,7 @@ from .dataset import DEFAULT_ROOT, DISTINCT_TOLERANCE, kept_shards, MAX_TRAINING
     pair_counts, read_index, STARVED_AFTER_TRIED
 
 TARGET_PER_PAIR = 100
-STARVED_YIELD = 0.02      # scripts/fill_dataset.sh's --min-yield for flexion grasps
+STARVED_YIELD = 0.02      # scripts/fill_dataset.sh's --min-yield (flexion and scissor grasps)
 
 
 def hand_summaries(root: Path) -> dict:
