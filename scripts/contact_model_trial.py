@@ -74,16 +74,17 @@ def with_condim(condim: int):
     workers._SCENES.clear()          # scenes are cached per process: rebuild them with the new condim
 
 
-def settled_forces(scene: GraspScene, config: np.ndarray, target: np.ndarray, params: PhysicsParams) -> dict:
+def settled_forces(grasp_scene: GraspScene, config: np.ndarray, target: np.ndarray,
+                   params: PhysicsParams) -> dict:
     """Return {hand body: summed normal force (N) on the object} after the discriminator's settling phase."""
-    scene.reset(config, target)
-    mujoco.mj_step(scene.model, scene.data, nstep=params.settle_steps * params.solver.substeps)
+    grasp_scene.reset(config, target)
+    mujoco.mj_step(grasp_scene.model, grasp_scene.data, nstep=params.settle_steps * params.solver.substeps)
     forces, wrench = {}, np.zeros(6)
-    for i in range(scene.data.ncon):
-        bodies = scene.model.geom_bodyid[scene.data.contact.geom[i]]
-        if scene.object_body in bodies:
-            mujoco.mj_contactForce(scene.model, scene.data, i, wrench)
-            hand_body = scene.model.body(int(bodies[bodies != scene.object_body][0])).name
+    for i in range(grasp_scene.data.ncon):
+        bodies = grasp_scene.model.geom_bodyid[grasp_scene.data.contact.geom[i]]
+        if grasp_scene.object_body in bodies:
+            mujoco.mj_contactForce(grasp_scene.model, grasp_scene.data, i, wrench)
+            hand_body = grasp_scene.model.body(int(bodies[bodies != grasp_scene.object_body][0])).name
             forces[hand_body] = round(forces.get(hand_body, 0.0) + float(wrench[0]), 1)
     return forces
 
@@ -116,8 +117,9 @@ def main() -> int:
         with_condim(condim)
         judged = validate_grasp_set(grasps, args.object, PhysicsValidator(params, workers=1))
         valid = np.asarray(judged.extras['valid'], dtype=bool)
-        worst_cm = 100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1).max(axis=1)
-        held = (100 * np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1) <= 2).sum(axis=1)
+        displacement = np.asarray(judged.extras['displacement_m']).reshape(len(grasps), -1)
+        worst_cm = 100 * displacement.max(axis=1)
+        held = (displacement <= params.threshold_m).sum(axis=1)
         print(f'  condim {condim}: valid {valid.sum()}/{len(grasps)}; directions held per grasp '
               f'{held.tolist()}; worst displacement (cm) {np.round(worst_cm, 1).tolist()}', flush=True)
     return 0
