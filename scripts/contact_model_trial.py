@@ -59,17 +59,16 @@ def candidates(hand: str, object_name: str, seed: int, subset: str):
     return result_to_grasps(hand_model, field, result, config)
 
 
+SHIPPED_BUILD_GRASP_SPEC = scene.build_grasp_spec
+
+
 def with_condim(condim: int):
     """Make every scene built from now on use ``condim`` for all its geoms (the hand's and the object's)."""
-    shipped = scene.build_grasp_spec.__wrapped__ if hasattr(scene.build_grasp_spec, '__wrapped__') \
-        else scene.build_grasp_spec
-
     def build(hand, pieces, params):
-        spec = shipped(hand, pieces, params)
+        spec = SHIPPED_BUILD_GRASP_SPEC(hand, pieces, params)
         for geom in spec.geoms:
             geom.condim = condim
         return spec
-    build.__wrapped__ = shipped
     scene.build_grasp_spec = build
     workers._SCENES.clear()          # scenes are cached per process: rebuild them with the new condim
 
