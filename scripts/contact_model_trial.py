@@ -8,7 +8,8 @@ Discriminator (``condim`` 3: sliding friction only), then again with every geom'
 is written to the dataset. The shipped discriminator is left as it is: every dataset figure is judged by it.
 With ``--forces`` it also prints, per candidate, the normal force each hand body presses on the object
 after settling (shipped discriminator), and how far the refinement moved the wrist; ``--no-refinement``
-judges with the contact-aware refinement off.
+judges with the contact-aware refinement off; ``--palm-clearance-m 0.01`` synthesizes with the palm kept 1 cm
+outside the object (``SynthesisConfig.palm_clearance_m``).
 
     source scripts/env.sh && python3 scripts/contact_model_trial.py ezgripper ycb+hammer --seed 9000
 """
@@ -37,6 +38,8 @@ def _arguments():
     parser.add_argument('object', help="MultiDex object name, e.g. 'ycb+cracker_box'")
     parser.add_argument('--seed', type=int, default=9000)
     parser.add_argument('--hand-point-subset', choices=('even', 'leading'), default='leading')
+    parser.add_argument('--palm-clearance-m', type=float, default=0.0,
+                        help='synthesize with the palm-clearance term (SynthesisConfig; default 0: off)')
     parser.add_argument('--condims', type=int, nargs='+', default=[3, 4, 6])
     parser.add_argument('--forces', action='store_true',
                         help='print the settled contact forces per hand body')
@@ -44,10 +47,11 @@ def _arguments():
     return parser.parse_args()
 
 
-def candidates(hand: str, object_name: str, seed: int, subset: str):
+def candidates(hand: str, object_name: str, seed: int, subset: str, palm_clearance_m: float = 0.0):
     """Return one shard's optimized, unvalidated grasps."""
     torch.set_num_threads(1)
-    config = SynthesisConfig.for_mode('flexion', batch_size=16, hand_point_subset=subset).with_steps(2000)
+    config = SynthesisConfig.for_mode('flexion', batch_size=16, hand_point_subset=subset,
+                                      palm_clearance_m=palm_clearance_m).with_steps(2000)
     hand_model = cached_hand_model(hand, 1024)
     field = cached_object_field(object_name, config.n_object_points, config.n_object_penetration_points,
                                 config.object_sdf_grid)
@@ -106,7 +110,7 @@ def print_forces(grasps, object_name: str) -> None:
 def main() -> int:
     """Validate one shard of candidates under each contact dimensionality."""
     args = _arguments()
-    grasps = candidates(args.hand, args.object, args.seed, args.hand_point_subset)
+    grasps = candidates(args.hand, args.object, args.seed, args.hand_point_subset, args.palm_clearance_m)
     if args.forces:
         print_forces(grasps, args.object)
     params = PhysicsParams()

@@ -174,7 +174,8 @@ def test_fill_to_and_min_yield_leave_out_full_and_starved_pairs(tmp_path, capsys
     assert cli.main(args + ['--fill-to', '5']) == 0                   # ezgripper not full, barrett judged not
     assert '2 shards to make' in capsys.readouterr().err
     assert shard_done(tmp_path, 'ezgripper', 'contactdb+cube_small', 1)
-    for bad, named in ((['--fill-to', '0'], '--fill-to 0'), (['--min-yield', '2'], '--min-yield 2.0')):
+    for bad, named in ((['--fill-to', '0'], '--fill-to 0'), (['--min-yield', '2'], '--min-yield 2.0'),
+                       (['--palm-clearance-m', '-0.01'], 'palm clearance -0.01 m')):
         with pytest.raises(SystemExit):
             cli.main(args + bad)
         assert named in capsys.readouterr().err

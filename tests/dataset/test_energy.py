@@ -91,3 +91,29 @@ def test_configs_written_before_the_hand_point_subset_keep_their_meaning():
     assert SynthesisConfig.from_dict(config.to_dict()) == config
     with pytest.raises(ValueError, match='hand point subset'):
         SynthesisConfig(hand_point_subset='random')
+
+
+def test_palm_clearance_penalizes_only_the_palm_near_the_object(sphere_field):
+    hand = cached_hand_model('ezgripper', 1024)
+    clearance = 0.01
+    energy = GraspEnergy(hand, sphere_field, SynthesisConfig(palm_clearance_m=clearance))
+    n_palm = int(energy.palm_point_mask.sum())
+    assert 0 < n_palm < len(energy.hand_point_index)                  # the palm's points, not the fingers'
+    config = torch.zeros(2, 6 + hand.dof)
+    config[0, 0] = 0.5                                                  # far away: nothing to pay
+    terms = energy(config, torch.zeros(2, 4, dtype=torch.long))         # [1]: the hand base in the sphere
+    assert terms.palm_clearance[0].item() == 0.0
+    assert 0.0 < terms.palm_clearance[1].item() <= clearance * n_palm + 1e-9
+    off = GraspEnergy(hand, sphere_field, SynthesisConfig())(config, torch.zeros(2, 4, dtype=torch.long))
+    assert off.palm_clearance.abs().max().item() == 0.0                 # 0 m: no term, the old energy
+    assert torch.allclose(off.total, terms.total - energy.weights.hand_in_object * terms.palm_clearance)
+
+
+def test_configs_written_before_the_palm_clearance_keep_their_tags():
+    config = SynthesisConfig()
+    assert 'palm_clearance_m' not in config.to_dict()                  # so every older tag stays as it was
+    assert SynthesisConfig.from_dict(config.to_dict()).palm_clearance_m == 0.0
+    cleared = replace(config, palm_clearance_m=0.01)
+    assert cleared.tag() != config.tag() and SynthesisConfig.from_dict(cleared.to_dict()) == cleared
+    with pytest.raises(ValueError, match='palm clearance'):
+        SynthesisConfig(palm_clearance_m=-0.01)

@@ -111,6 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
                         default=SynthesisConfig().hand_point_subset,
                         help="hand points tested against the object (SynthesisConfig; 'leading' reproduces "
                              "shards made before the setting existed)")
+    parser.add_argument('--palm-clearance-m', type=float, default=SynthesisConfig().palm_clearance_m,
+                        help='keep the palm this far outside the object (SynthesisConfig; default 0: off)')
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
@@ -146,8 +148,12 @@ def main(argv=None) -> int:
         return 2
     if args.out.is_dir():
         rebuild_index(args.out)        # the fill and starved judgements read it; a killed run left it behind
-    config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size,
-                                      hand_point_subset=args.hand_point_subset).with_steps(args.steps)
+    try:
+        config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size,
+                                          hand_point_subset=args.hand_point_subset,
+                                          palm_clearance_m=args.palm_clearance_m).with_steps(args.steps)
+    except ValueError as error:
+        parser.error(str(error))
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
     counts = pair_counts(args.out) if args.fill_to is not None or args.min_yield is not None else {}
     pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag(), counts)

@@ -64,6 +64,14 @@ class AnnealSettings:
 HAND_POINT_SUBSETS = ('even', 'leading')
 LEGACY_HAND_POINT_SUBSET = 'leading'   # what a config without the setting means
 
+# The palm-clearance term keeps the palm's hand points (finger label 0, among the ``hand_point_subset``)
+# at least ``palm_clearance_m`` outside the object, weighted as ``hand_in_object``. Why: on the starved
+# pairs (EZGripper on the hammer and the cracker box, ShadowHand on the cracker box) the optimized palm
+# leans on the object with 10-25 N after settling while each fingertip pushes 0.4-9.4 N, and the object
+# is shoved out (``scripts/contact_model_trial.py --forces``). 0 turns the term off, which is what every
+# config written before the setting means (``to_dict`` leaves it out then, so their tags stay).
+LEGACY_PALM_CLEARANCE_M = 0.0
+
 
 @dataclass(frozen=True)
 class SynthesisConfig:
@@ -74,6 +82,7 @@ class SynthesisConfig:
     n_contacts: int = 4
     n_hand_points: int = 512          # hand surface points (hand-into-object penetration)
     hand_point_subset: str = 'even'   # how they are picked: HAND_POINT_SUBSETS
+    palm_clearance_m: float = LEGACY_PALM_CLEARANCE_M   # palm points kept this far outside (0: off)
     n_object_points: int = 2048       # object cloud (contact distance, normals)
     n_object_penetration_points: int = 128  # subset tested against the hand SDF
     self_penetration_margin_m: float = 0.005
@@ -93,6 +102,8 @@ class SynthesisConfig:
         if self.hand_point_subset not in HAND_POINT_SUBSETS:
             raise ValueError(f'unknown hand point subset {self.hand_point_subset!r}; '
                              f'the subsets are {list(HAND_POINT_SUBSETS)}')
+        if not 0.0 <= self.palm_clearance_m < 0.05:
+            raise ValueError(f'palm clearance {self.palm_clearance_m} m: give 0 (off) up to 5 cm')
 
     @classmethod
     def for_mode(cls, grasp_mode: str = 'flexion', **settings) -> 'SynthesisConfig':
@@ -101,10 +112,12 @@ class SynthesisConfig:
         return cls(grasp_mode=grasp_mode, **settings)
 
     def to_dict(self) -> dict:
-        """Return the settings as plain JSON-able data; 'leading' is left out, as old configs have it."""
+        """Return the settings as plain JSON-able data, leaving out legacy values (old configs lack them)."""
         data = asdict(self)
         if data['hand_point_subset'] == LEGACY_HAND_POINT_SUBSET:
             del data['hand_point_subset']
+        if data['palm_clearance_m'] == LEGACY_PALM_CLEARANCE_M:
+            del data['palm_clearance_m']
         return data
 
     @classmethod

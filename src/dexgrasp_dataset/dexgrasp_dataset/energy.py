@@ -1,6 +1,7 @@
 """The DFC / DexGraspNet grasp energy, batched over candidates (torch, differentiable in the configuration).
 
-``E = E_fc + w_dis E_dis + w_oh E_object_in_hand + w_ho E_hand_in_object + w_spen E_spen + w_j E_joints``
+``E = E_fc + w_dis E_dis + w_oh E_object_in_hand + w_ho (E_hand_in_object + E_palm_clearance) + w_spen E_spen
++ w_j E_joints``
 
 * ``E_fc`` (Liu et al. 2021, as DexGraspNet writes it): with contact points x_i and unit inward normals
   n_i, ``|| G n ||`` where ``G = [I ... I; [x_1]x ... [x_n]x]`` (6 x 3n): zero when unit normal forces
@@ -8,6 +9,8 @@
 * ``E_dis``: sum over contacts of their distance to the object surface.
 * ``E_object_in_hand``: sum of depths of object surface points inside the hand (hand link SDF grids).
 * ``E_hand_in_object``: sum of depths of hand surface points inside the object (object SDF grid).
+* ``E_palm_clearance``: sum of ``clamp(clearance - d, 0, clearance)`` over the palm's points among those
+  hand points (``SynthesisConfig.palm_clearance_m``; weighted as ``E_hand_in_object``; zero at clearance 0).
 * ``E_spen``: sum of ``relu(margin - d)`` over point pairs of different fingers (a sparse subset per link).
 * ``E_joints``: sum of the joint angles' excess over the URDF limits.
 """
@@ -30,6 +33,7 @@ class EnergyTerms:
     hand_in_object: torch.Tensor
     self_penetration: torch.Tensor
     joint_limits: torch.Tensor
+    palm_clearance: torch.Tensor
 
     def as_numpy(self) -> dict:
         """Return the terms as detached numpy arrays."""
@@ -85,6 +89,8 @@ class GraspEnergy:
         spen_labels = labels[self.spen_index]
         self.spen_mask = (spen_labels[:, None] != spen_labels[None, :]).to(hand_model.dtype)
         self.hand_point_index = hand_point_index(hand_model.surface_points_local.shape[0], config)
+        # which of those points lie on the palm (finger label 0): the palm-clearance term's points
+        self.palm_point_mask = (labels[self.hand_point_index] == 0).to(hand_model.dtype)
 
     def contact_points(self, surface_points: torch.Tensor, contact_index: torch.Tensor) -> torch.Tensor:
         """Return the contact points (B, n, 3) picked by ``contact_index`` (B, n) among the candidates."""
@@ -101,11 +107,16 @@ class GraspEnergy:
         object_points = self.object.penetration_points.expand(config.shape[0], -1, -1)
         e_oh = (-self.hand.signed_distance_to_hand(object_points, config)).clamp(min=0).sum(dim=-1)
         hand_points = cloud.points[:, self.hand_point_index]
-        e_ho = (-self.object.signed_distance(hand_points)).clamp(min=0).sum(dim=-1)
+        hand_distance = self.object.signed_distance(hand_points)
+        e_ho = (-hand_distance).clamp(min=0).sum(dim=-1)
+        # capped at the clearance: depth inside the object is E_hand_in_object's already; 0 m is no term
+        clearance = self.config.palm_clearance_m
+        e_palm = ((clearance - hand_distance).clamp(0.0, clearance) * self.palm_point_mask).sum(dim=-1)
         e_spen = self_penetration_energy(cloud.points[:, self.spen_index], self.spen_mask,
                                          self.config.self_penetration_margin_m)
         e_joints = joint_limit_energy(config[:, 6:], self.hand.lower, self.hand.upper)
         w = self.weights
-        total = (w.fc * e_fc + w.distance * e_dis + w.object_in_hand * e_oh + w.hand_in_object * e_ho
+        e_hand = e_ho + e_palm                       # the palm clearance is weighted as hand-in-object
+        total = (w.fc * e_fc + w.distance * e_dis + w.object_in_hand * e_oh + w.hand_in_object * e_hand
                  + w.self_penetration * e_spen + w.joint_limits * e_joints)
-        return EnergyTerms(total, e_fc, e_dis, e_oh, e_ho, e_spen, e_joints)
+        return EnergyTerms(total, e_fc, e_dis, e_oh, e_ho, e_spen, e_joints, e_palm)
