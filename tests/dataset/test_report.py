@@ -95,3 +95,10 @@ def test_configs_are_listed_with_their_steps_and_hand_points():
     table = report.config_table({'barrett': {'pair_counts': {'contactdb+mug': count}}}, configs)
     assert '| Barrett | flexion | old | 500 | leading | 3 / 32 (9.4 %) |' in table
     assert f'| Barrett | flexion | {new.tag()} | 2000 | even | 4 / 16 (25.0 %) |' in table
+
+
+def test_target_line_says_when_only_starved_pairs_are_short():
+    assert report._target_line({'ezgripper': 0.0, 'shadowhand': 0.0}, 292) == (
+        'To the target: every pair short of it is starved; they hold all 292 missing grasps, which more '
+        'seeds of these configs will not fill.')
+    assert report._target_line({'allegro': 0.5}, 0).startswith('To the target: about 0.5 CPU-hours')

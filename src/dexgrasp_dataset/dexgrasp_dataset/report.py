@@ -223,12 +223,7 @@ def markdown(summaries: dict, root: Path) -> str:
     starved = starved_pairs(summaries)
     hours = hours_to_target(summaries, starved)
     starved_missing = sum(TARGET_PER_PAIR - summaries[hand]['objects'][name][2] for hand, name, _ in starved)
-    lines += [_starved_line(starved), '',
-              f'To the target: about {sum(hours.values()):.1f} CPU-hours of optimizer time for the pairs '
-              'short of it that are not starved, each at its own kept grasps per CPU-hour so far ('
-              + ', '.join(f'{hand_spec(hand).display_name} {hours[hand]:.1f}' for hand in HAND_NAMES
-                          if hand in hours)
-              + f'); the starved pairs hold {starved_missing} of the missing grasps.', '',
+    lines += [_starved_line(starved), '', _target_line(hours, starved_missing), '',
               _size_line(root), '', '![yield](yield.png)', '']
     lines += _mode_table(summaries)
     index = read_index(root)
@@ -258,6 +253,18 @@ def _size_line(root: Path) -> str:
     return (f'On disk: {megabytes[0]:.1f} MB in {len(files)} files ({len(shards)} shards, '
             f'{megabytes[1]:.1f} MB; index and configs {megabytes[0] - megabytes[1]:.1f} MB); '
             f'the goal is under {SIZE_GOAL_MB:g} MB.')
+
+
+def _target_line(hours: dict, starved_missing: int) -> str:
+    """Say what the target still costs: CPU-hours per hand for the pairs that are not starved."""
+    if not any(hours.values()):
+        return (f'To the target: every pair short of it is starved; they hold all {starved_missing} '
+                'missing grasps, which more seeds of these configs will not fill.')
+    return (f'To the target: about {sum(hours.values()):.1f} CPU-hours of optimizer time for the pairs '
+            'short of it that are not starved, each at its own kept grasps per CPU-hour so far ('
+            + ', '.join(f'{hand_spec(hand).display_name} {hours[hand]:.1f}' for hand in HAND_NAMES
+                        if hand in hours)
+            + f'); the starved pairs hold {starved_missing} of the missing grasps.')
 
 
 def _starved_line(starved: list) -> str:
