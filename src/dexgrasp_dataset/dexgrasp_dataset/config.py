@@ -68,8 +68,10 @@ LEGACY_HAND_POINT_SUBSET = 'leading'   # what a config without the setting means
 # at least ``palm_clearance_m`` outside the object, weighted as ``hand_in_object``. Why: on the starved
 # pairs (EZGripper on the hammer and the cracker box, ShadowHand on the cracker box) the optimized palm
 # leans on the object with 10-25 N after settling while each fingertip pushes 0.4-9.4 N, and the object
-# is shoved out (``scripts/contact_model_trial.py --forces``). 0 turns the term off, which is what every
-# config written before the setting means (``to_dict`` leaves it out then, so their tags stay).
+# is shoved out (``scripts/contact_model_trial.py --forces``). At 1 cm the palm comes off the object, but
+# the pairs still keep 2 of 144 candidates (dataset README): one or two fingers alone press then. So the
+# term stays off by default; 0 is also what every config written before the setting means (``to_dict``
+# leaves it out then, so their tags stay).
 LEGACY_PALM_CLEARANCE_M = 0.0
 
 
