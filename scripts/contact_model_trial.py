@@ -38,7 +38,7 @@ def _arguments():
     parser.add_argument('object', help="MultiDex object name, e.g. 'ycb+cracker_box'")
     parser.add_argument('--seed', type=int, default=9000)
     parser.add_argument('--hand-point-subset', choices=('even', 'leading'), default='leading')
-    parser.add_argument('--palm-clearance-m', type=float, default=0.0,
+    parser.add_argument('--palm-clearance-m', type=float, default=SynthesisConfig().palm_clearance_m,
                         help='synthesize with the palm-clearance term (SynthesisConfig; default 0: off)')
     parser.add_argument('--condims', type=int, nargs='+', default=[3, 4, 6])
     parser.add_argument('--forces', action='store_true',
@@ -47,7 +47,7 @@ def _arguments():
     return parser.parse_args()
 
 
-def candidates(hand: str, object_name: str, seed: int, subset: str, palm_clearance_m: float = 0.0):
+def candidates(hand: str, object_name: str, seed: int, subset: str, palm_clearance_m: float):
     """Return one shard's optimized, unvalidated grasps."""
     torch.set_num_threads(1)
     config = SynthesisConfig.for_mode('flexion', batch_size=16, hand_point_subset=subset,

@@ -74,6 +74,10 @@ LEGACY_HAND_POINT_SUBSET = 'leading'   # what a config without the setting means
 # leaves it out then, so their tags stay).
 LEGACY_PALM_CLEARANCE_M = 0.0
 
+# Settings added after configs were first written, with what a config that lacks one means: ``to_dict``
+# leaves a setting out at that value, so the tags of the older configs stay, and ``from_dict`` puts it back.
+LEGACY_SETTINGS = {'hand_point_subset': LEGACY_HAND_POINT_SUBSET, 'palm_clearance_m': LEGACY_PALM_CLEARANCE_M}
+
 
 @dataclass(frozen=True)
 class SynthesisConfig:
@@ -116,17 +120,13 @@ class SynthesisConfig:
     def to_dict(self) -> dict:
         """Return the settings as plain JSON-able data, leaving out legacy values (old configs lack them)."""
         data = asdict(self)
-        if data['hand_point_subset'] == LEGACY_HAND_POINT_SUBSET:
-            del data['hand_point_subset']
-        if data['palm_clearance_m'] == LEGACY_PALM_CLEARANCE_M:
-            del data['palm_clearance_m']
-        return data
+        return {key: value for key, value in data.items()
+                if key not in LEGACY_SETTINGS or value != LEGACY_SETTINGS[key]}
 
     @classmethod
     def from_dict(cls, data: dict) -> 'SynthesisConfig':
         """Rebuild settings written by ``to_dict``."""
-        data = dict(data)
-        data.setdefault('hand_point_subset', LEGACY_HAND_POINT_SUBSET)
+        data = {**LEGACY_SETTINGS, **data}
         nested = {'weights': EnergyWeights, 'init': InitSettings, 'anneal': AnnealSettings}
         for key, kind in nested.items():
             if key in data:

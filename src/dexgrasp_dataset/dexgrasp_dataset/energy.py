@@ -92,6 +92,14 @@ class GraspEnergy:
         # which of those points lie on the palm (finger label 0): the palm-clearance term's points
         self.palm_point_mask = (labels[self.hand_point_index] == 0).to(hand_model.dtype)
 
+    def palm_clearance_energy(self, hand_distance: torch.Tensor) -> torch.Tensor:
+        """``E_palm_clearance`` (B,) from the signed distances (B, P) of the hand points to the object."""
+        clearance = self.config.palm_clearance_m
+        if clearance == 0.0:                          # off (every shipped config): nothing on the hot path
+            return hand_distance.new_zeros(hand_distance.shape[0])
+        # capped at the clearance: the depth inside the object is E_hand_in_object's already
+        return ((clearance - hand_distance).clamp(0.0, clearance) * self.palm_point_mask).sum(dim=-1)
+
     def contact_points(self, surface_points: torch.Tensor, contact_index: torch.Tensor) -> torch.Tensor:
         """Return the contact points (B, n, 3) picked by ``contact_index`` (B, n) among the candidates."""
         candidates = surface_points[:, self.candidate_index]
@@ -109,9 +117,7 @@ class GraspEnergy:
         hand_points = cloud.points[:, self.hand_point_index]
         hand_distance = self.object.signed_distance(hand_points)
         e_ho = (-hand_distance).clamp(min=0).sum(dim=-1)
-        # capped at the clearance: depth inside the object is E_hand_in_object's already; 0 m is no term
-        clearance = self.config.palm_clearance_m
-        e_palm = ((clearance - hand_distance).clamp(0.0, clearance) * self.palm_point_mask).sum(dim=-1)
+        e_palm = self.palm_clearance_energy(hand_distance)
         e_spen = self_penetration_energy(cloud.points[:, self.spen_index], self.spen_mask,
                                          self.config.self_penetration_margin_m)
         e_joints = joint_limit_energy(config[:, 6:], self.hand.lower, self.hand.upper)
