@@ -132,6 +132,35 @@ def test_resume_continues_where_it_stopped(tiny_data, tmp_path):
     assert (tmp_path / 'loss_curve.png').stat().st_size > 1000
 
 
+def _warm_config(n_iterations, init_from, **model):
+    from dataclasses import replace
+    config = tiny_config(n_iterations, lr=0.0)    # lr 0: the weights can only come from the checkpoint
+    return replace(config, model=replace(config.model, **model),
+                   train=replace(config.train, init_from=str(init_from)))
+
+
+def test_warm_start_begins_at_the_checkpoint(trained, tiny_data, tmp_path):
+    from dexgrasp_sampler.workspace import train
+    result = train(_warm_config(2, trained['final']), tmp_path, data=tiny_data, progress=False)
+    start = torch.load(trained['final'], weights_only=False)
+    warm = torch.load(result['final'], weights_only=False)
+    assert warm['init_from']['path'] == str(trained['final']) and warm['init_from']['iteration'] == 700
+    for name, value in start['model'].items():
+        assert torch.allclose(warm['model'][name], value, rtol=0, atol=1e-6), name   # normalizer too
+    assert np.mean(result['losses']) < 2 * np.mean(trained['losses'][-25:])
+
+
+def test_warm_start_refuses_another_network_or_a_missing_file(trained, tmp_path):
+    import pytest
+    from dexgrasp_sampler.workspace import main, read_warm_start
+    with pytest.raises(ValueError, match='model config differs'):
+        read_warm_start(_warm_config(2, trained['final'], width=32))
+    with pytest.raises(ValueError, match='no such checkpoint'):
+        read_warm_start(_warm_config(2, tmp_path / 'missing.pt'))
+    assert main(['--init-from', str(tmp_path / 'missing.pt'), '--out', str(tmp_path / 'out')]) == 2
+    assert not (tmp_path / 'out').exists()
+
+
 def test_weight_average_forgets_the_first_weights():
     from dexgrasp_sampler.workspace import ema_decay
     assert ema_decay(1, 0.999) < 0.2 and ema_decay(10 ** 6, 0.999) == 0.999

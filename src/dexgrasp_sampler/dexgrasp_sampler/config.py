@@ -71,6 +71,7 @@ class TrainConfig:
     checkpoint_every: int = 500
     log_every: int = 25
     object_cloud_seed: int = 0
+    init_from: str = ''               # warm start: weights and normalizer of this checkpoint, fresh optimizer
 
 
 @dataclass(frozen=True)

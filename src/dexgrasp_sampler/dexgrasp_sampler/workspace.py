@@ -8,6 +8,11 @@ Examples::
 The output folder holds ``latest.pt`` (state_dict, EMA, optimizer, config, data record; ``--resume``
 continues from it), ``ckpt_<iteration>.pt`` every ``--checkpoint-every``, ``train_log.csv``,
 ``loss_curve.png`` and ``final_ema.pt`` (EMA weights + config + data record: what gets shipped).
+
+``--init-from CHECKPOINT`` starts from a trained model instead of random weights (for example the shipped
+one, on a dataset that has grown since): its EMA weights and normalizer, a fresh optimizer, and the weight
+average's warm-up counted from the checkpoint's iterations. The checkpoint must have the run's ablation,
+network and schedule.
 """
 import argparse
 import copy
@@ -106,6 +111,34 @@ def _plot_loss(csv_path: Path, png_path: Path) -> None:
     plt.close(figure)
 
 
+def read_warm_start(config: SamplerConfig, device='cpu') -> dict | None:
+    """Return the checkpoint that ``config.train.init_from`` names, or None; ValueError if it can't serve.
+
+    A warm start needs the same network and noise schedule: the weights would not load, or would denoise
+    another schedule's noise levels.
+    """
+    path = config.train.init_from
+    if not path:
+        return None
+    if not Path(path).is_file():
+        raise ValueError(f'--init-from {path}: no such checkpoint')
+    state = torch.load(path, map_location=device, weights_only=False)
+    if state.get('format') != CHECKPOINT_FORMAT or state.get('version') != CHECKPOINT_VERSION:
+        raise ValueError(f'--init-from {path}: not a {CHECKPOINT_FORMAT} version {CHECKPOINT_VERSION} file')
+    theirs = SamplerConfig.from_dict(state['config'])
+    differing = [name for name in ('ablation', 'model', 'diffusion')
+                 if getattr(theirs, name) != getattr(config, name)]
+    if differing:
+        raise ValueError(f'--init-from {path}: its {", ".join(differing)} config differs from this run\'s')
+    return state
+
+
+def _warm_start_record(path, state: dict) -> dict:
+    data = state.get('data', {})
+    return {'path': str(path), 'iteration': int(state.get('iteration', 0)),
+            'n_grasps': data.get('n_grasps'), 'index_sha256': data.get('index_sha256')}
+
+
 def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
           data: TrainingData | None = None, progress: bool = True) -> dict:
     """Run training; returns {'losses': [...], 'final': path}. Under torchrun every rank runs this."""
@@ -125,6 +158,15 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     optimizer = torch.optim.Adam(policy.network.parameters(), lr=tc.lr)
     start = 0
     latest = out_dir / 'latest.pt'
+    warm = read_warm_start(config, device)
+    extra = {'hardware': _hardware(device), 'world_size': world}
+    warm_iterations = 0
+    if warm is not None:
+        # the EMA weights become both the trained and the averaged model; the normalizer comes with them
+        policy.load_state_dict(warm.get('ema', warm['model']))
+        ema.load_state_dict(warm.get('ema', warm['model']))
+        warm_iterations = int(warm.get('iteration', 0))
+        extra['init_from'] = _warm_start_record(tc.init_from, warm)
     if resume and latest.exists():
         state = torch.load(latest, map_location=device, weights_only=False)
         policy.load_state_dict(state['model'])
@@ -146,7 +188,6 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     if progress and rank == 0:
         from tqdm import tqdm
         bar = tqdm(total=tc.n_iterations, initial=start, unit='it', desc=f'train {config.ablation}')
-    extra = {'hardware': _hardware(device), 'world_size': world}
     neighbours = policy.network.object_encoder.neighbours(
         torch.as_tensor(data.object_clouds, dtype=torch.float32, device=device))   # once, not per batch
     for iteration in range(start + 1, tc.n_iterations + 1):
@@ -156,7 +197,7 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
-        _ema_update(ema.network, policy.network, ema_decay(iteration, tc.ema_decay))
+        _ema_update(ema.network, policy.network, ema_decay(warm_iterations + iteration, tc.ema_decay))
         value = float(loss.detach())
         losses.append(value)
         window.append(value)
@@ -219,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--threads', type=int, default=1, help='torch threads per process on the CPU')
     parser.add_argument('--out', type=Path, default=Path('out/sampler/train'))
     parser.add_argument('--resume', action='store_true', help='continue from <out>/latest.pt')
+    parser.add_argument('--init-from', type=Path, default=None,
+                        help='start from this checkpoint\'s weights (same ablation, network and schedule)')
     return parser
 
 
@@ -228,7 +271,8 @@ def config_from_args(args) -> SamplerConfig:
                                include_unvalidated=args.include_unvalidated,
                                raw_unfiltered=args.raw_unfiltered, lr=args.lr, batch_size=args.batch_size,
                                n_iterations=args.iterations, ema_decay=args.ema_decay, seed=args.seed,
-                               checkpoint_every=args.checkpoint_every)
+                               checkpoint_every=args.checkpoint_every,
+                               init_from=str(args.init_from) if args.init_from else '')
     model = replace(ModelConfig(), width=args.width, n_layers=args.layers)
     diffusion = DiffusionConfig(n_steps=args.diffusion_steps, schedule=args.schedule)
     return ablation_config(args.ablation, model, diffusion, train_config)
@@ -240,6 +284,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     try:
         config = config_from_args(args)
+        read_warm_start(config)
     except ValueError as error:
         print(error, file=sys.stderr)
         return 2
