@@ -1,5 +1,6 @@
 """MultiHandDiffuser library: masked loss, overfitting, determinism, limits, frames, training loop."""
 import numpy as np
+import pytest
 import torch
 
 from conftest import HANDS, tiny_config
@@ -151,12 +152,14 @@ def test_warm_start_begins_at_the_checkpoint(trained, tiny_data, tmp_path):
 
 
 def test_warm_start_refuses_another_network_or_a_missing_file(trained, tmp_path):
-    import pytest
     from dexgrasp_sampler.workspace import main, read_warm_start
     with pytest.raises(ValueError, match='model config differs'):
         read_warm_start(_warm_config(2, trained['final'], width=32))
     with pytest.raises(ValueError, match='no such checkpoint'):
         read_warm_start(_warm_config(2, tmp_path / 'missing.pt'))
+    torch.save({'format': 'something else'}, tmp_path / 'other.pt')
+    with pytest.raises(ValueError, match='not a dexgrasp_sampler_checkpoint'):
+        read_warm_start(_warm_config(2, tmp_path / 'other.pt'))
     assert main(['--init-from', str(tmp_path / 'missing.pt'), '--out', str(tmp_path / 'out')]) == 2
     assert not (tmp_path / 'out').exists()
 

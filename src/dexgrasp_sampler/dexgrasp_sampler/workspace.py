@@ -66,11 +66,17 @@ def save_checkpoint(path, policy, config: SamplerConfig, data_info: dict, ema=No
     return path
 
 
-def load_policy(path, device='cpu', use_ema: bool = True):
-    """Return (policy in eval mode, checkpoint dict) from a checkpoint; EMA weights when present."""
+def read_checkpoint(path, device='cpu') -> dict:
+    """Return a checkpoint's dict; ValueError if the file is not one of ours."""
     state = torch.load(path, map_location=device, weights_only=False)
     if state.get('format') != CHECKPOINT_FORMAT or state.get('version') != CHECKPOINT_VERSION:
         raise ValueError(f'{path}: not a {CHECKPOINT_FORMAT} version {CHECKPOINT_VERSION} file')
+    return state
+
+
+def load_policy(path, device='cpu', use_ema: bool = True):
+    """Return (policy in eval mode, checkpoint dict) from a checkpoint; EMA weights when present."""
+    state = read_checkpoint(path, device)
     policy = MultiHandDiffuser(SamplerConfig.from_dict(state['config'])).to(device)
     policy.load_state_dict(state['ema'] if use_ema and 'ema' in state else state['model'])
     return policy.eval(), state
@@ -122,9 +128,7 @@ def read_warm_start(config: SamplerConfig, device='cpu') -> dict | None:
         return None
     if not Path(path).is_file():
         raise ValueError(f'--init-from {path}: no such checkpoint')
-    state = torch.load(path, map_location=device, weights_only=False)
-    if state.get('format') != CHECKPOINT_FORMAT or state.get('version') != CHECKPOINT_VERSION:
-        raise ValueError(f'--init-from {path}: not a {CHECKPOINT_FORMAT} version {CHECKPOINT_VERSION} file')
+    state = read_checkpoint(path, device)
     theirs = SamplerConfig.from_dict(state['config'])
     differing = [name for name in ('ablation', 'model', 'diffusion')
                  if getattr(theirs, name) != getattr(config, name)]
@@ -163,8 +167,9 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     warm_iterations = 0
     if warm is not None:
         # the EMA weights become both the trained and the averaged model; the normalizer comes with them
-        policy.load_state_dict(warm.get('ema', warm['model']))
-        ema.load_state_dict(warm.get('ema', warm['model']))
+        weights = warm['ema'] if 'ema' in warm else warm['model']
+        policy.load_state_dict(weights)
+        ema.load_state_dict(weights)
         warm_iterations = int(warm.get('iteration', 0))
         extra['init_from'] = _warm_start_record(tc.init_from, warm)
     if resume and latest.exists():
