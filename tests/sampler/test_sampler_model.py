@@ -104,7 +104,6 @@ def test_checkpoint_has_config_data_and_normalizer(trained):
 
 
 def test_every_ablation_is_a_config_of_the_same_code(tiny_data):
-    import pytest
     from dataclasses import replace
     from dexgrasp_sampler.config import ABLATIONS, ablation_config, TrainConfig
     from dexgrasp_sampler.policy import MultiHandDiffuser

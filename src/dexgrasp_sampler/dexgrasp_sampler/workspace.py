@@ -162,18 +162,20 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     optimizer = torch.optim.Adam(policy.network.parameters(), lr=tc.lr)
     start = 0
     latest = out_dir / 'latest.pt'
+    resuming = resume and latest.exists()
     warm = read_warm_start(config, device)
     extra = {'hardware': _hardware(device), 'world_size': world}
     warm_iterations = 0
     if warm is not None:
+        warm_iterations = int(warm.get('iteration', 0))
+        extra['init_from'] = _warm_start_record(tc.init_from, warm)
+    if warm is not None and not resuming:      # a resumed run has its own weights in latest.pt
         # the EMA weights become both the trained and the averaged model; the normalizer comes with them
         weights = warm['ema'] if 'ema' in warm else warm['model']
         policy.load_state_dict(weights)
         ema.load_state_dict(weights)
-        warm_iterations = int(warm.get('iteration', 0))
-        extra['init_from'] = _warm_start_record(tc.init_from, warm)
-    if resume and latest.exists():
-        state = torch.load(latest, map_location=device, weights_only=False)
+    if resuming:
+        state = read_checkpoint(latest, device)
         policy.load_state_dict(state['model'])
         ema.load_state_dict(state['ema'])
         optimizer.load_state_dict(state['optimizer'])
