@@ -22,3 +22,10 @@ def small_sphere_field():
     """Return a sphere of 2.5 cm radius, inside the Robotiq-3F's flexion aperture: for scissor grasps."""
     mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.025)
     return ObjectField.from_mesh('small sphere', mesh, n_points=1024, n_penetration_points=64, grid=32)
+
+
+@pytest.fixture(scope='session')
+def box_field():
+    """Return a 6 x 16 x 21 cm box (the cracker box's size): wider than EZGripper's opening on two sides."""
+    mesh = trimesh.creation.box(extents=(0.06, 0.16, 0.21))
+    return ObjectField.from_mesh('box', mesh, n_points=2048, n_penetration_points=64, grid=32)

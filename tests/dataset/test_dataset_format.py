@@ -275,3 +275,14 @@ def test_compile_without_a_cpp_compiler_is_refused_by_name(tmp_path, monkeypatch
         cli.main(['--hands', 'allegro', '--objects', 'contactdb+cube_small', '--compile',
                   '--out', str(tmp_path)])
     assert '--compile: torch.compile needs a C++ compiler' in capsys.readouterr().err
+
+
+def test_a_straddle_depth_the_config_refuses_is_named(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cli.main(['--hands', 'ezgripper', '--objects', 'contactdb+cube_small',
+                  '--init-straddle-depth-m', '0.2', '--out', str(tmp_path)])
+    assert 'straddle depth 0.2 m: give 0 (off) up to 5 cm' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(['--mode', 'scissor', '--objects', 'contactdb+cube_small', '--init-straddle-depth-m', '0.01',
+                  '--out', str(tmp_path)])
+    assert 'the straddle filter is for flexion starts' in capsys.readouterr().err

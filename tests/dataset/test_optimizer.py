@@ -4,9 +4,10 @@ import torch
 
 from dexgrasp_hands.hand_specs import HAND_NAMES
 
-from dexgrasp_dataset.config import SynthesisConfig
+from dexgrasp_dataset.config import InitSettings, STRADDLE_MAX_INSIDE, SynthesisConfig
 from dexgrasp_dataset.energy import GraspEnergy
-from dexgrasp_dataset.initialization import approach_axis, initial_configs
+from dexgrasp_dataset.initialization import draw_starts, approach_axis, initial_configs, \
+    straddle_inside_fraction
 from dexgrasp_dataset.optimizer import _energy_and_grad, compiled_energy_and_grad, cpp_compiler, \
     optimize_grasps
 from dexgrasp_dataset.synthesis import cached_hand_model
@@ -54,6 +55,45 @@ def test_scissor_mode_pinches_a_small_sphere_between_fingers_b_and_c(small_spher
     assert result.energy.total.mean() < 0.9 * result.initial_energy.mean()
     pads = model.pad_index('scissor')[result.contact_index]
     assert set(model.surface_finger_labels[pads].unique().tolist()) <= {2, 3}       # fingers B and C
+
+
+def test_straddle_filter_keeps_starts_whose_open_fingers_pass_either_side_of_a_box(box_field):
+    model = cached_hand_model('ezgripper', 1024)
+    drawn, push = draw_starts(model, box_field, 64, torch.Generator().manual_seed(0), InitSettings(),
+                              'flexion')
+    unfiltered = straddle_inside_fraction(model, box_field, drawn, push + 0.01)
+    assert (unfiltered > STRADDLE_MAX_INSIDE).float().mean() > 0.5      # most starts face a too-wide side
+    assert (unfiltered <= STRADDLE_MAX_INSIDE).sum() >= 8               # some straddle the 6 cm side
+    kept = initial_configs(model, box_field, 8, torch.Generator().manual_seed(0), straddle_depth_m=0.01,
+                           straddle_oversample=8)
+    again = initial_configs(model, box_field, 8, torch.Generator().manual_seed(0), straddle_depth_m=0.01,
+                            straddle_oversample=8)
+    assert torch.equal(kept, again)
+    # every kept start is one of the 64 drawn, and one that passes
+    matches = (kept[:, None] == drawn[None]).all(-1)
+    assert matches.any(1).all()
+    assert (unfiltered[matches.float().argmax(1)] <= STRADDLE_MAX_INSIDE).all()
+
+
+def test_straddle_depth_zero_gives_the_old_starts(sphere_field):
+    model = cached_hand_model('allegro', 1024)
+    old, _ = draw_starts(model, sphere_field, 8, torch.Generator().manual_seed(3), InitSettings(), 'flexion')
+    assert torch.equal(initial_configs(model, sphere_field, 8, torch.Generator().manual_seed(3)), old)
+
+
+def test_configs_written_before_the_straddle_filter_keep_their_tags():
+    config = SynthesisConfig()
+    assert 'init_straddle_depth_m' not in config.to_dict()
+    assert 'init_straddle_oversample' not in config.to_dict()
+    straddled = SynthesisConfig(init_straddle_depth_m=0.01)
+    assert straddled.tag() != config.tag()
+    assert SynthesisConfig.from_dict(straddled.to_dict()) == straddled
+    with pytest.raises(ValueError, match='straddle depth -0.01 m'):
+        SynthesisConfig(init_straddle_depth_m=-0.01)
+    with pytest.raises(ValueError, match='straddle oversample 0'):
+        SynthesisConfig(init_straddle_oversample=0)
+    with pytest.raises(ValueError, match='straddle filter is for flexion starts'):
+        SynthesisConfig.for_mode('scissor', init_straddle_depth_m=0.01)
 
 
 def test_an_unknown_grasp_mode_is_refused():

@@ -113,6 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "shards made before the setting existed)")
     parser.add_argument('--palm-clearance-m', type=float, default=SynthesisConfig().palm_clearance_m,
                         help='keep the palm this far outside the object (SynthesisConfig; default 0: off)')
+    parser.add_argument('--init-straddle-depth-m', type=float,
+                        default=SynthesisConfig().init_straddle_depth_m,
+                        help='start only where the open fingers straddle the object at this depth past the '
+                             'hull (SynthesisConfig; default 0: off)')
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
@@ -151,7 +155,9 @@ def main(argv=None) -> int:
     try:
         config = SynthesisConfig.for_mode(args.mode, batch_size=args.batch_size,
                                           hand_point_subset=args.hand_point_subset,
-                                          palm_clearance_m=args.palm_clearance_m).with_steps(args.steps)
+                                          palm_clearance_m=args.palm_clearance_m,
+                                          init_straddle_depth_m=args.init_straddle_depth_m,
+                                          ).with_steps(args.steps)
     except ValueError as error:
         parser.error(str(error))
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))

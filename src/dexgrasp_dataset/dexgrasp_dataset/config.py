@@ -74,9 +74,21 @@ LEGACY_HAND_POINT_SUBSET = 'leading'   # what a config without the setting means
 # leaves it out then, so their tags stay).
 LEGACY_PALM_CLEARANCE_M = 0.0
 
+# The straddle filter keeps a starting pose (flexion mode) only when the open hand, pushed along its
+# approach axis until its grasp point is ``init_straddle_depth_m`` past the hull point it aims at, has at most
+# ``STRADDLE_MAX_INSIDE`` of its pad points inside the object: the object fits between the open fingers, so
+# closing them clamps it. Why: on a large box most starts face a side wider than the hand's opening, and the
+# optimizer then settles the pads on one face (contacts near the surface, unit normals that balance) where
+# closing joints press with one or two fingers only. ``init_straddle_oversample`` starts are drawn per kept
+# one; when too few pass, the least-inside rest fill the batch. 0 m: off, the old starts (every config
+# written before the setting existed).
+LEGACY_STRADDLE_DEPTH_M = 0.0
+STRADDLE_MAX_INSIDE = 0.1
+
 # Settings added after configs were first written, with what a config that lacks one means: ``to_dict``
 # leaves a setting out at that value, so the tags of the older configs stay, and ``from_dict`` puts it back.
-LEGACY_SETTINGS = {'hand_point_subset': LEGACY_HAND_POINT_SUBSET, 'palm_clearance_m': LEGACY_PALM_CLEARANCE_M}
+LEGACY_SETTINGS = {'hand_point_subset': LEGACY_HAND_POINT_SUBSET, 'palm_clearance_m': LEGACY_PALM_CLEARANCE_M,
+                   'init_straddle_depth_m': LEGACY_STRADDLE_DEPTH_M, 'init_straddle_oversample': 8}
 
 
 @dataclass(frozen=True)
@@ -89,6 +101,8 @@ class SynthesisConfig:
     n_hand_points: int = 512          # hand surface points (hand-into-object penetration)
     hand_point_subset: str = 'even'   # how they are picked: HAND_POINT_SUBSETS
     palm_clearance_m: float = LEGACY_PALM_CLEARANCE_M   # palm points kept this far outside (0: off)
+    init_straddle_depth_m: float = LEGACY_STRADDLE_DEPTH_M  # starts whose open fingers straddle the object
+    init_straddle_oversample: int = 8                       # starts drawn per kept one by that filter
     n_object_points: int = 2048       # object cloud (contact distance, normals)
     n_object_penetration_points: int = 128  # subset tested against the hand SDF
     self_penetration_margin_m: float = 0.005
@@ -110,6 +124,13 @@ class SynthesisConfig:
                              f'the subsets are {list(HAND_POINT_SUBSETS)}')
         if not 0.0 <= self.palm_clearance_m < 0.05:
             raise ValueError(f'palm clearance {self.palm_clearance_m} m: give 0 (off) up to 5 cm')
+        if not 0.0 <= self.init_straddle_depth_m < 0.05:
+            raise ValueError(f'straddle depth {self.init_straddle_depth_m} m: give 0 (off) up to 5 cm')
+        if self.init_straddle_depth_m > 0.0 and self.grasp_mode != 'flexion':
+            raise ValueError(f'the straddle filter is for flexion starts; {self.grasp_mode} starts begin '
+                             f'with the object between the fingers already')
+        if self.init_straddle_oversample < 1:
+            raise ValueError(f'straddle oversample {self.init_straddle_oversample}: give at least 1')
 
     @classmethod
     def for_mode(cls, grasp_mode: str = 'flexion', **settings) -> 'SynthesisConfig':

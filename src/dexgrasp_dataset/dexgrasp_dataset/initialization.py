@@ -4,7 +4,9 @@ For each candidate a point p on the convex hull is drawn with its outward normal
 axis (``HandSpec.approach_axis``) is aimed at the object along -n jittered within a cone, turned by a random
 angle about that axis, and the hand's grasp point (the centroid of its finger pads in the pre-grasp posture)
 is put a random distance back from p. Flexion joints start near the pre-grasp (open) posture, abduction
-joints at random spreads.
+joints at random spreads. With a straddle depth (``SynthesisConfig.init_straddle_depth_m``) only starts whose
+open fingers would pass either side of the object are kept: on a box wider than the hand's opening, most
+starts face a side the fingers cannot reach around.
 
 In the scissor grasp mode (HandSpec) the grasp point is the centroid of the fingers' facing flanks, the
 scissor joints start fully open, and ``SCISSOR_INIT`` puts the grasp point inside the hull, so that the
@@ -16,7 +18,7 @@ import numpy as np
 import torch
 import trimesh
 
-from .config import InitSettings
+from .config import InitSettings, STRADDLE_MAX_INSIDE
 from .object_field import ObjectField
 
 
@@ -70,8 +72,42 @@ def approach_axis(hand_model) -> torch.Tensor:
 
 
 def initial_configs(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
-                    settings: InitSettings = InitSettings(), mode: str = 'flexion') -> torch.Tensor:
-    """Return ``batch`` starting configurations (B, 6 + dof), deterministic for the generator's state."""
+                    settings: InitSettings = InitSettings(), mode: str = 'flexion',
+                    straddle_depth_m: float = 0.0, straddle_oversample: int = 8) -> torch.Tensor:
+    """Return ``batch`` starting configurations (B, 6 + dof), deterministic for the generator's state.
+
+    ``straddle_depth_m`` > 0 (flexion mode): draw ``straddle_oversample`` starts per one returned and keep
+    those whose open fingers straddle the object (``straddle_inside_fraction`` at most
+    ``STRADDLE_MAX_INSIDE``), in draw order; when too few pass, the least-inside rest fill the batch.
+    """
+    if straddle_depth_m <= 0.0 or mode != 'flexion':
+        return draw_starts(hand_model, object_field, batch, generator, settings, mode)[0]
+    configs, push = draw_starts(hand_model, object_field, batch * straddle_oversample, generator, settings,
+                                mode)
+    inside = straddle_inside_fraction(hand_model, object_field, configs, push + straddle_depth_m)
+    passed = inside <= STRADDLE_MAX_INSIDE
+    # passing starts first in draw order, then the rest by how few pads would sink in (a stable sort)
+    rank = torch.where(passed, torch.zeros_like(inside), 1.0 + inside)
+    order = torch.sort(rank, stable=True).indices[:batch]
+    return configs[order]
+
+
+def straddle_inside_fraction(hand_model, object_field: ObjectField, configs: torch.Tensor,
+                             push_m: torch.Tensor) -> torch.Tensor:
+    """Fraction (B,) of the open hand's pad points inside the object after moving ``push_m`` (B,) forward.
+
+    The hand moves along its approach axis, unchanged otherwise: a start whose fraction is small has the
+    object between its open fingers at that depth, one with a large fraction would stop on a face.
+    """
+    with torch.no_grad():
+        pads = hand_model.contact_candidates(configs)
+        forward = hand_model.approach_axis(configs) * push_m[:, None]
+        return (object_field.signed_distance(pads + forward[:, None]) < 0).to(pads.dtype).mean(dim=1)
+
+
+def draw_starts(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
+                settings: InitSettings, mode: str):
+    """Return ``batch`` starts (B, 6 + dof) and how far back (B,) from its hull point each grasp point is."""
     dtype = hand_model.dtype
     hull: trimesh.Trimesh = object_field.hull
     hull_seed = int(torch.randint(0, 2 ** 31 - 1, (1,), generator=generator))
@@ -105,4 +141,4 @@ def initial_configs(hand_model, object_field: ObjectField, batch: int, generator
     theta = hand_model.clamp_theta(torch.where(is_spread, spread, theta))
     if mode == 'scissor':
         theta = _scissors_opened(hand_model, theta)
-    return hand_model.config_from_pose(rotation, translation, theta)
+    return hand_model.config_from_pose(rotation, translation, theta), distance

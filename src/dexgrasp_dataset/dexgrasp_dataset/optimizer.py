@@ -72,7 +72,8 @@ def optimize_grasps(hand_model, object_field: ObjectField, config: SynthesisConf
     batch = batch_size or config.batch_size
     generator = torch.Generator().manual_seed(seed)
     energy = GraspEnergy(hand_model, object_field, config)
-    state = initial_configs(hand_model, object_field, batch, generator, config.init, config.grasp_mode)
+    state = initial_configs(hand_model, object_field, batch, generator, config.init, config.grasp_mode,
+                            config.init_straddle_depth_m, config.init_straddle_oversample)
     contact_index = torch.randint(0, energy.n_candidates, (batch, config.n_contacts), generator=generator)
     terms, grad = energy_and_grad(energy, state, contact_index)
     initial = terms.total.clone()
