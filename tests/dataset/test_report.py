@@ -90,11 +90,14 @@ def test_configs_are_listed_with_their_steps_and_hand_points():
     old = SynthesisConfig().to_dict()
     del old['hand_point_subset']                               # written before the setting existed
     new = SynthesisConfig().with_steps(2000)
-    configs = {'old': old, new.tag(): new.to_dict()}
-    count = PairCount(kept=7, configs={('flexion', 'old'): [3, 32], ('flexion', new.tag()): [4, 16]})
+    straddled = SynthesisConfig(init_straddle_depth_m=0.03)
+    configs = {'old': old, new.tag(): new.to_dict(), straddled.tag(): straddled.to_dict()}
+    count = PairCount(kept=7, configs={('flexion', 'old'): [3, 32], ('flexion', new.tag()): [4, 16],
+                                       ('flexion', straddled.tag()): [1, 16]})
     table = report.config_table({'barrett': {'pair_counts': {'contactdb+mug': count}}}, configs)
-    assert '| Barrett | flexion | old | 500 | leading | 3 / 32 (9.4 %) |' in table
-    assert f'| Barrett | flexion | {new.tag()} | 2000 | even | 4 / 16 (25.0 %) |' in table
+    assert '| Barrett | flexion | old | 500 | leading | all | 3 / 32 (9.4 %) |' in table
+    assert f'| Barrett | flexion | {new.tag()} | 2000 | even | all | 4 / 16 (25.0 %) |' in table
+    assert f'| Barrett | flexion | {straddled.tag()} | 500 | even | straddle 3 cm | 1 / 16 (6.2 %) |' in table
 
 
 def test_target_line_says_when_only_starved_pairs_are_short():

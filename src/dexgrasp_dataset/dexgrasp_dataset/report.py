@@ -301,22 +301,26 @@ def config_table(summaries: dict, configs: dict) -> list:
                 rows[hand, mode, tag][0] += kept
                 rows[hand, mode, tag][1] += tried
     lines = ['Per synthesis config (`configs/<tag>.json`; all objects): annealing steps, the hand points of '
-             'the penetration term (`hand_point_subset`, see the dataset README) and the grasps kept.', '',
-             '| hand | grasp mode | config | steps | hand points | kept / tried |',
-             '|---|---|---|---|---|---|']
+             'the penetration term (`hand_point_subset`), the starts (`init_straddle_depth_m`: only starts '
+             'whose open fingers straddle the object at that depth; see the dataset README) and the grasps '
+             'kept.', '',
+             '| hand | grasp mode | config | steps | hand points | starts | kept / tried |',
+             '|---|---|---|---|---|---|---|']
 
-    settings = defaultdict(lambda: ('?', '?'))       # tag -> (steps, hand point subset)
+    settings = defaultdict(lambda: ('?', '?', '?'))   # tag -> (steps, hand point subset, starts)
     for tag, data in configs.items():
         config = SynthesisConfig.from_dict(data)
-        settings[tag] = (config.anneal.n_steps, config.hand_point_subset)
+        depth = config.init_straddle_depth_m
+        starts = f'straddle {100 * depth:g} cm' if depth > 0 else 'all'
+        settings[tag] = (config.anneal.n_steps, config.hand_point_subset, starts)
 
     def order(key):
         return hand_spec(key[0]).class_id, key[1], str(settings[key[2]]), str(key[2])
 
     for hand, mode, tag in sorted(rows, key=order):
         kept, tried = rows[hand, mode, tag]
-        steps, subset = settings[tag]
-        lines.append(f'| {hand_spec(hand).display_name} | {mode} | {tag} | {steps} | {subset} | '
+        steps, subset, starts = settings[tag]
+        lines.append(f'| {hand_spec(hand).display_name} | {mode} | {tag} | {steps} | {subset} | {starts} | '
                      f'{kept} / {tried} ({100 * kept / max(1, tried):.1f} %) |')
     return lines + ['']
 
