@@ -105,3 +105,6 @@ def test_target_line_says_when_only_starved_pairs_are_short():
         'To the target: every pair short of it is starved; they hold all 292 missing grasps, which more '
         'seeds of these configs will not fill.')
     assert report._target_line({'allegro': 0.5}, 0).startswith('To the target: about 0.5 CPU-hours')
+    assert report._target_line({'allegro': 0.0}, 0) == (
+        'To the target: reached; every (hand, training object) pair holds at least 100 kept grasps.')
+    assert report._starved_line([]).startswith('Starved training pairs: none (short of 100')

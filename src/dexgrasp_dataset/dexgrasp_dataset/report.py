@@ -257,6 +257,9 @@ def _size_line(root: Path) -> str:
 
 def _target_line(hours: dict, starved_missing: int) -> str:
     """Say what the target still costs: CPU-hours per hand for the pairs that are not starved."""
+    if not any(hours.values()) and starved_missing == 0:
+        return ('To the target: reached; every (hand, training object) pair holds at least '
+                f'{TARGET_PER_PAIR} kept grasps.')
     if not any(hours.values()):
         return (f'To the target: every pair short of it is starved; they hold all {starved_missing} '
                 'missing grasps, which more seeds of these configs will not fill.')
@@ -268,6 +271,9 @@ def _target_line(hours: dict, starved_missing: int) -> str:
 
 
 def _starved_line(starved: list) -> str:
+    if not starved:
+        return (f'Starved training pairs: none (short of {TARGET_PER_PAIR} and, in every grasp mode tried, '
+                f'fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates kept).')
     names = []
     for hand, name, modes in starved:
         tries = ', '.join(f'{mode} {kept}/{tried}' for mode, (kept, tried) in modes.items())
