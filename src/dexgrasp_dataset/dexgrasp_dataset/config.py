@@ -79,16 +79,19 @@ LEGACY_PALM_CLEARANCE_M = 0.0
 # ``STRADDLE_MAX_INSIDE`` of its pad points inside the object: the object fits between the open fingers, so
 # closing them clamps it. Why: on a large box most starts face a side wider than the hand's opening, and the
 # optimizer then settles the pads on one face (contacts near the surface, unit normals that balance) where
-# closing joints press with one or two fingers only. ``init_straddle_oversample`` starts are drawn per kept
-# one; when too few pass, the least-inside rest fill the batch. 0 m: off, the old starts (every config
-# written before the setting existed).
+# closing joints press with one or two fingers only. At 3 cm on the cracker box it kept 5.0 % of EZGripper's
+# candidates (0.4 % before) and 2.9 % of ShadowHand's (1.4 %; dataset README). ``init_straddle_oversample``
+# starts are drawn per kept one; when too few pass, the least-inside rest fill the batch. 0 m: off, the old
+# starts (every config written before the setting existed).
 LEGACY_STRADDLE_DEPTH_M = 0.0
+DEFAULT_STRADDLE_OVERSAMPLE = 8
 STRADDLE_MAX_INSIDE = 0.1
 
 # Settings added after configs were first written, with what a config that lacks one means: ``to_dict``
 # leaves a setting out at that value, so the tags of the older configs stay, and ``from_dict`` puts it back.
 LEGACY_SETTINGS = {'hand_point_subset': LEGACY_HAND_POINT_SUBSET, 'palm_clearance_m': LEGACY_PALM_CLEARANCE_M,
-                   'init_straddle_depth_m': LEGACY_STRADDLE_DEPTH_M, 'init_straddle_oversample': 8}
+                   'init_straddle_depth_m': LEGACY_STRADDLE_DEPTH_M,
+                   'init_straddle_oversample': DEFAULT_STRADDLE_OVERSAMPLE}
 
 
 @dataclass(frozen=True)
@@ -102,7 +105,7 @@ class SynthesisConfig:
     hand_point_subset: str = 'even'   # how they are picked: HAND_POINT_SUBSETS
     palm_clearance_m: float = LEGACY_PALM_CLEARANCE_M   # palm points kept this far outside (0: off)
     init_straddle_depth_m: float = LEGACY_STRADDLE_DEPTH_M  # starts whose open fingers straddle the object
-    init_straddle_oversample: int = 8                       # starts drawn per kept one by that filter
+    init_straddle_oversample: int = DEFAULT_STRADDLE_OVERSAMPLE   # starts drawn per kept one by it
     n_object_points: int = 2048       # object cloud (contact distance, normals)
     n_object_penetration_points: int = 128  # subset tested against the hand SDF
     self_penetration_margin_m: float = 0.005

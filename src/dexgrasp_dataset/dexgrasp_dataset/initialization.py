@@ -18,7 +18,7 @@ import numpy as np
 import torch
 import trimesh
 
-from .config import InitSettings, STRADDLE_MAX_INSIDE
+from .config import DEFAULT_STRADDLE_OVERSAMPLE, InitSettings, STRADDLE_MAX_INSIDE
 from .object_field import ObjectField
 
 
@@ -73,7 +73,8 @@ def approach_axis(hand_model) -> torch.Tensor:
 
 def initial_configs(hand_model, object_field: ObjectField, batch: int, generator: torch.Generator,
                     settings: InitSettings = InitSettings(), mode: str = 'flexion',
-                    straddle_depth_m: float = 0.0, straddle_oversample: int = 8) -> torch.Tensor:
+                    straddle_depth_m: float = 0.0,
+                    straddle_oversample: int = DEFAULT_STRADDLE_OVERSAMPLE) -> torch.Tensor:
     """Return ``batch`` starting configurations (B, 6 + dof), deterministic for the generator's state.
 
     ``straddle_depth_m`` > 0 (flexion mode): draw ``straddle_oversample`` starts per one returned and keep
