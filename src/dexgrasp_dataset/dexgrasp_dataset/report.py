@@ -257,10 +257,10 @@ def _size_line(root: Path) -> str:
 
 def _target_line(hours: dict, starved_missing: int) -> str:
     """Say what the target still costs: CPU-hours per hand for the pairs that are not starved."""
-    if not any(hours.values()) and starved_missing == 0:
-        return ('To the target: reached; every (hand, training object) pair holds at least '
-                f'{TARGET_PER_PAIR} kept grasps.')
     if not any(hours.values()):
+        if starved_missing == 0:
+            return ('To the target: reached; every (hand, training object) pair holds at least '
+                    f'{TARGET_PER_PAIR} kept grasps.')
         return (f'To the target: every pair short of it is starved; they hold all {starved_missing} '
                 'missing grasps, which more seeds of these configs will not fill.')
     return (f'To the target: about {sum(hours.values()):.1f} CPU-hours of optimizer time for the pairs '
@@ -270,19 +270,23 @@ def _target_line(hours: dict, starved_missing: int) -> str:
             + f'); the starved pairs hold {starved_missing} of the missing grasps.')
 
 
+def _starved_rule() -> str:
+    """Return what makes a training pair starved, as the report words it."""
+    return (f'short of {TARGET_PER_PAIR} and, in every grasp mode tried, fewer than '
+            f'{100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates kept')
+
+
 def _starved_line(starved: list) -> str:
     if not starved:
-        return (f'Starved training pairs: none (short of {TARGET_PER_PAIR} and, in every grasp mode tried, '
-                f'fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates kept).')
+        return f'Starved training pairs: none ({_starved_rule()}).'
     names = []
     for hand, name, modes in starved:
         tries = ', '.join(f'{mode} {kept}/{tried}' for mode, (kept, tried) in modes.items())
         names.append(f'{hand}/{name} ({tries})')
-    return (f'Starved training pairs ({len(starved)}): short of {TARGET_PER_PAIR} and, in every grasp mode '
-            f'tried, fewer than {100 * STARVED_YIELD:g} % of at least {STARVED_AFTER_TRIED} candidates kept '
+    return (f'Starved training pairs ({len(starved)}): {_starved_rule()} '
             '(all synthesis configs together; `synthesize_grasps --min-yield` judges each config on its own '
-            'and gives a new one a trial); more seeds of these configs will not fill them'
-            + (': ' + ', '.join(names) if names else '.'))
+            'and gives a new one a trial); more seeds of these configs will not fill them: '
+            + ', '.join(names))
 
 
 def _mode_table(summaries: dict) -> list:
