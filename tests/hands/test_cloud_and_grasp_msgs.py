@@ -12,14 +12,14 @@ from scipy.spatial.transform import Rotation
 
 
 def test_cloud_round_trip_with_extra_field():
-    points = np.random.default_rng(0).normal(size=(100, 3)).astype(np.float32)
+    points = np.random.default_rng(0).normal(scale=0.03, size=(100, 3)).astype(np.float32)
     msg = xyz_to_cloud(points, Header(frame_id='camera'), {'score': np.arange(100)})
     assert [f.name for f in msg.fields] == ['x', 'y', 'z', 'score']
     assert np.array_equal(cloud_to_xyz(msg), points)
 
 
 def test_cloud_with_padding_and_float64_is_read():
-    points = np.random.default_rng(1).normal(size=(80, 3))
+    points = np.random.default_rng(1).normal(scale=0.03, size=(80, 3))
     record = np.zeros(80, dtype=[('x', '<f8'), ('y', '<f8'), ('z', '<f8'), ('rgb', '<u4'), ('pad', 'V4')])
     record['x'], record['y'], record['z'] = points.T
     msg = PointCloud2(height=1, width=80, point_step=32, row_step=32 * 80, is_dense=True,
@@ -41,8 +41,9 @@ def test_bad_clouds_are_named():
         msg = xyz_to_cloud(np.ones((100, 3)))
         msg.fields = msg.fields[:2]
         cloud_to_xyz(msg)
-    with pytest.raises(CloudError, match='coordinate of 500.0 m'):
-        cloud_to_xyz(xyz_to_cloud(np.full((100, 3), 500.0)), CloudCheck())
+    with pytest.raises(CloudError, match=r'coordinate of 5000\.\d m'):
+        cloud_to_xyz(xyz_to_cloud(np.random.default_rng(2).normal(scale=0.03, size=(100, 3)) + 5000.0),
+                     CloudCheck())
 
 
 def test_grasp_array_round_trip(tmp_path):

@@ -26,7 +26,7 @@ from std_msgs.msg import String
 
 from .segmenter import TEXT_MODES, AffordanceSegmenter, SegmentationError
 
-CLOUD_CHECK = CloudCheck(min_points=64, max_abs_coordinate_m=100.0)
+CLOUD_CHECK = CloudCheck()      # the limits every node shares (dexgrasp_hands.cloud_msgs)
 
 
 class TextRefused(ValueError):

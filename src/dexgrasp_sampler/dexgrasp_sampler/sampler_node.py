@@ -91,7 +91,7 @@ class SamplerNode(Node):
         return SetParametersResult(successful=True)
 
     def _sample(self, cloud: PointCloud2, hand: str, num_grasps: int, seed: int, request_id: str):
-        points = cloud_to_xyz(cloud, CloudCheck(min_points=16))
+        points = cloud_to_xyz(cloud, CloudCheck())      # the limits every node shares (dexgrasp_hands)
         result = self.sampler.sample(points, hand, num_grasps, self.get_parameter('sampler').value,
                                      self.get_parameter('steps').value, seed, frame_id=cloud.header.frame_id,
                                      cloud_size=self.get_parameter('cloud_size').value or None)
@@ -112,6 +112,11 @@ class SamplerNode(Node):
             response.message = str(error)
             response.grasps = GraspArray(header=request.cloud.header, request_id=request.request_id)
             self.get_logger().warning(f'request {request.request_id!r} refused: {error}')
+        except Exception as error:  # no request may take the node down: answer and log it
+            response.success = False
+            response.message = f'internal error: {type(error).__name__}: {error}'
+            response.grasps = GraspArray(header=request.cloud.header, request_id=request.request_id)
+            self.get_logger().error(f'request {request.request_id!r}: {response.message}')
         response.elapsed_s = time.perf_counter() - started
         return response
 
@@ -120,7 +125,7 @@ class SamplerNode(Node):
             grasps = self._sample(cloud, self.get_parameter('hand').value,
                                   self.get_parameter('num_grasps').value,
                                   self.get_parameter('seed').value, '')
-        except (CloudError, SampleRequestError) as error:
+        except Exception as error:  # CloudError, SampleRequestError or a bug: the node keeps serving
             self.get_logger().warning(f'cloud on {CLOUD_TOPIC} refused: {error}')
             return
         self.publisher.publish(grasps)
