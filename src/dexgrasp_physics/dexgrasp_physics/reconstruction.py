@@ -38,9 +38,12 @@ def check_cloud(points: np.ndarray) -> np.ndarray:
     return points
 
 
-def _oriented_cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
+def _oriented_cloud(points: np.ndarray, viewpoint=None) -> o3d.geometry.PointCloud:
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(30))
+    if viewpoint is not None:        # a single view: every seen surface faces the camera
+        cloud.orient_normals_towards_camera_location(np.asarray(viewpoint, dtype=np.float64))
+        return cloud
     cloud.orient_normals_consistent_tangent_plane(15)
     normals = np.asarray(cloud.normals)
     if ((points - points.mean(axis=0)) * normals).sum() < 0:    # consistent, but maybe all inward
@@ -68,14 +71,17 @@ def _closed(mesh: trimesh.Trimesh) -> bool:
     return bool(len(mesh.faces) and mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
 
 
-def reconstruct_mesh(points: np.ndarray) -> tuple:
+def reconstruct_mesh(points: np.ndarray, viewpoint=None) -> tuple:
     """Return (watertight mesh, method) for the surface the cloud (N, 3) was sampled from.
+
+    ``viewpoint``: the camera position of a single-view cloud; normals are turned towards it (instead of
+    being made consistent over the tangent graph and turned away from the centroid).
 
     ``method`` says which step gave the closed surface: ``poisson`` (trimmed), ``poisson+holes`` (trimmed,
     holes filled), ``poisson-untrimmed`` or ``convex-hull`` (the last resort, which loses concavities).
     """
     points = check_cloud(points)
-    trimmed, untrimmed = _poisson(_oriented_cloud(points))
+    trimmed, untrimmed = _poisson(_oriented_cloud(points, viewpoint))
     filled = trimmed.copy()
     trimesh.repair.fill_holes(filled)
     for method, mesh in (('poisson', trimmed), ('poisson+holes', filled), ('poisson-untrimmed', untrimmed)):

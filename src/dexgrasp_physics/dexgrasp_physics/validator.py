@@ -18,10 +18,11 @@ from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import load_object
 
+from .cloud_models import check_model, cloud_collision_model, DEFAULT_COLLISION_MODEL
 from .collision import CoacdSettings, convex_pieces, ConvexPieces
 from .object_geometry import ObjectGeometry
 from .params import PhysicsParams
-from .reconstruction import check_cloud, reconstruct_mesh
+from .reconstruction import check_cloud
 from .refinement import refine_grasps
 from .workers import SimulationPool
 
@@ -60,9 +61,13 @@ class PhysicsValidator:
     """Refinement + six-direction test + penetration depth, with cached hand models, objects and scenes."""
 
     def __init__(self, params: PhysicsParams = PhysicsParams(), workers: int | None = None, cache_dir=None,
-                 coacd: CoacdSettings = CoacdSettings()):
-        """Keep the settings; hand models, objects and worker processes are made when first needed."""
+                 coacd: CoacdSettings = CoacdSettings(), collision_model: str = DEFAULT_COLLISION_MODEL):
+        """Keep the settings; hand models, objects and worker processes are made when first needed.
+
+        ``collision_model``: how a cloud becomes a collision model (``cloud_models.COLLISION_MODELS``).
+        """
         self.params = params
+        self.collision_model = check_model(collision_model)
         self.cache_dir = cache_dir
         self.coacd = coacd
         self.pool = SimulationPool(workers)
@@ -80,22 +85,31 @@ class PhysicsValidator:
             self._hands[hand] = HandModel(hand, n_surface_points=HAND_SURFACE_POINTS)
         return self._hands[hand]
 
-    def prepare_object(self, mesh: trimesh.Trimesh | None = None,
-                       cloud: np.ndarray | None = None) -> PreparedObject:
-        """Decompose ``mesh`` (or a mesh reconstructed from ``cloud``); cached by the mesh's hash.
+    def prepare_object(self, mesh: trimesh.Trimesh | None = None, cloud: np.ndarray | None = None,
+                       viewpoint=None, collision_model: str | None = None) -> PreparedObject:
+        """Decompose ``mesh`` (or a collision model of ``cloud``); cached by the mesh's hash.
 
+        ``viewpoint``: the camera position of a single-view ``cloud`` in its frame (None: a full cloud);
+        ``collision_model``: default ``self.collision_model``.
         Raises ReconstructionError for an unusable cloud, DecompositionError for an unusable mesh.
         """
         reconstruction = ''
+        pieces = None
         if mesh is None:
             if cloud is None:
                 raise ValueError('give an object mesh or a cloud to reconstruct one from')
             cloud = check_cloud(cloud)
-            key = hashlib.sha256(np.ascontiguousarray(cloud).tobytes()).hexdigest()
+            model = check_model(collision_model or self.collision_model)
+            digest = hashlib.sha256(np.ascontiguousarray(cloud).tobytes())
+            view = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64).tolist()
+            digest.update(repr((model, view)).encode())
+            key = digest.hexdigest()
             if key not in self._reconstructions:    # a robot sends the same cloud with every batch
-                self._reconstructions[key] = reconstruct_mesh(cloud)
-            mesh, reconstruction = self._reconstructions[key]
-        pieces = convex_pieces(mesh, self.cache_dir, self.coacd)
+                self._reconstructions[key] = cloud_collision_model(cloud, model, viewpoint)
+            built = self._reconstructions[key]
+            mesh, reconstruction, pieces = built.mesh, f'{model}:{built.method}', built.pieces
+        if pieces is None:          # a given mesh, or a model that leaves the cutting to CoACD
+            pieces = convex_pieces(mesh, self.cache_dir, self.coacd)
         if pieces.mesh_hash not in self._objects:
             self._objects[pieces.mesh_hash] = PreparedObject(mesh, ObjectGeometry(mesh), pieces,
                                                              reconstruction)

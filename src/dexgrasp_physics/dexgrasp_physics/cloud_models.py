@@ -1,0 +1,236 @@
+"""Collision models of an object seen only as a point cloud: full (fused) clouds and single depth views.
+
+``cloud_collision_model(points, model, viewpoint)`` returns a ``CloudModel``: a closed surface (for the
+refinement, the penetration depth and the Chamfer distance) and, where the model makes them itself, the
+convex pieces MuJoCo collides with (otherwise CoACD cuts the surface, ``collision.convex_pieces``).
+
+Models (``COLLISION_MODELS``):
+
+* ``voxels`` -- the cloud's occupancy on a grid of ``voxel_m`` (from the object's size), closed by one voxel
+  and filled inside; the pieces are the filled voxels merged into boxes along z and then y (no CoACD).
+  Keeps openings wider than about two voxels (a mug's inside, a handle's hole); about 0.1 s per cloud.
+* ``convex-hull`` -- one convex piece; loses every concavity.
+* ``poisson`` -- ``reconstruction.reconstruct_mesh`` (screened Poisson, density-trimmed) cut by CoACD;
+  seconds per cloud.
+
+A single view (``viewpoint`` given: the camera's position in the cloud's frame; the origin of a camera-frame
+cloud) shows only the side facing the camera, and a hand closing on the unseen side closes on nothing. Before
+``voxels`` and ``convex-hull`` are built, each visible point is extruded away from the camera along its ray,
+to a back plane as far behind the nearest point as the object is wide (the smaller of the cloud's two
+extents across the view direction, at least the depth range it shows): the occluded volume, bounded by the
+object's extent. ``poisson`` orients its normals towards the viewpoint instead.
+
+Every model first drops statistical outliers (a camera's flying pixels) and needs what ``check_cloud``
+needs.
+"""
+from dataclasses import dataclass
+import hashlib
+import time
+
+import numpy as np
+import open3d as o3d
+from scipy import ndimage
+import trimesh
+
+from .collision import ConvexPieces
+from .reconstruction import check_cloud, reconstruct_mesh, ReconstructionError
+
+COLLISION_MODELS = ('voxels', 'convex-hull', 'poisson')
+DEFAULT_COLLISION_MODEL = 'poisson'   # what the validator did before; crosscheck_reconstruction chooses
+VOXELS_PER_EXTENT = 28            # grid cells along the object's longest side
+MIN_VOXEL_M, MAX_VOXEL_M = 0.003, 0.008
+OUTLIER_NEIGHBOURS, OUTLIER_STD_RATIO = 16, 2.5
+
+
+@dataclass
+class CloudModel:
+    """A collision model of a cloud: closed surface, convex pieces (None: CoACD cuts the surface)."""
+
+    mesh: trimesh.Trimesh
+    pieces: ConvexPieces | None
+    method: str
+    elapsed_s: float
+    points_used: int
+
+
+def check_model(model: str) -> str:
+    """Return ``model`` or raise ValueError naming the known ones."""
+    if model not in COLLISION_MODELS:
+        raise ValueError(f'collision model {model!r}; expected one of {list(COLLISION_MODELS)}')
+    return model
+
+
+def drop_outliers(points: np.ndarray) -> np.ndarray:
+    """Drop points far from their neighbours (mean distance > mean + 2.5 sigma over the cloud)."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    _, kept = cloud.remove_statistical_outlier(OUTLIER_NEIGHBOURS, OUTLIER_STD_RATIO)
+    return points[np.asarray(kept, dtype=int)]
+
+
+def voxel_size_m(points: np.ndarray) -> float:
+    """Return the grid cell for a cloud: its longest extent / 28, within 3-8 mm."""
+    extent = float((points.max(axis=0) - points.min(axis=0)).max())
+    return float(np.clip(extent / VOXELS_PER_EXTENT, MIN_VOXEL_M, MAX_VOXEL_M))
+
+
+def occluded_points(points: np.ndarray, viewpoint, step_m: float) -> np.ndarray:
+    """Return points filling the volume behind a single view, bounded by the object's extent (see module doc).
+
+    Each point is moved away from ``viewpoint`` along its ray in steps of ``step_m`` until it reaches the
+    back plane; returns the original points and all the moved copies.
+    """
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    axis = points.mean(axis=0) - viewpoint
+    if np.linalg.norm(axis) < 1e-6:
+        raise ReconstructionError('the viewpoint lies at the cloud\'s centre; it cannot be the camera')
+    axis /= np.linalg.norm(axis)
+    depth = (points - viewpoint) @ axis
+    across = points - np.outer(depth, axis)
+    across -= across.mean(axis=0)
+    basis = np.linalg.svd(across, full_matrices=False)[2][:2]     # the two directions across the view
+    extents = np.ptp(across @ basis.T, axis=0)
+    back = depth.min() + max(float(extents.min()), float(np.ptp(depth)))
+    rays = points - viewpoint
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    along = rays @ axis                                   # > 0 for points in front of the camera
+    if (along <= 0.05).any():
+        raise ReconstructionError(f'{int((along <= 0.05).sum())} points lie beside or behind the viewpoint; '
+                                  'give the camera position the cloud was seen from')
+    length = (back - depth) / along                       # ray distance to the back plane
+    steps = np.arange(step_m, float(length.max()) + step_m, step_m)
+    moved = points[:, None, :] + rays[:, None, :] * steps[None, :, None]
+    keep = steps[None, :] < length[:, None]
+    ends = points + rays * np.clip(length, 0.0, None)[:, None]     # each ray's point on the back plane
+    return np.concatenate([points, moved[keep], ends])
+
+
+def _occupancy(points: np.ndarray, voxel_m: float, lattice: bool = False) -> tuple:
+    """Return the closed, filled occupancy grid (bool, padded by 2 cells) and the grid origin."""
+    origin = points.min(axis=0) - 2.5 * voxel_m
+    index = np.floor((points - origin) / voxel_m).astype(int)
+    shape = index.max(axis=0) + 3
+    grid = np.zeros(shape, dtype=bool)
+    grid[tuple(index.T)] = True
+    # A camera's rays form a lattice: its extruded columns leave gaps where grid lines cross, which only a
+    # 26-connected closing fills; on an even (fused) cloud that closing thickens thin walls by half.
+    structure = np.ones((3, 3, 3), dtype=bool) if lattice else ndimage.generate_binary_structure(3, 1)
+    closed = ndimage.binary_dilation(grid, structure)
+    closed = ndimage.binary_fill_holes(closed)
+    closed = ndimage.binary_erosion(closed, structure) | grid     # never lose a cell a point lies in
+    return closed, origin
+
+
+def _merge_runs(keys_per_step: list) -> list:
+    """Merge equal keys in consecutive steps: [(key, first step, last step + 1)]."""
+    merged, open_runs = [], {}
+    for step, keys in enumerate(keys_per_step + [set()]):
+        for key in list(open_runs):
+            if key not in keys:
+                merged.append((key, open_runs.pop(key), step))
+        for key in keys:
+            open_runs.setdefault(key, step)
+    return merged
+
+
+def _boxes(grid: np.ndarray) -> list:
+    """Merge the filled cells into boxes: runs along z, equal runs in neighbouring y rows, then along x.
+
+    Returns [(lo index (3,), hi index (3,))], exclusive upper bounds.
+    """
+    slabs = []                                  # per x: {(y0, y1, z0, z1)}
+    for x in range(grid.shape[0]):
+        rows = []
+        for y in range(grid.shape[1]):
+            column = np.concatenate([[False], grid[x, y], [False]]).astype(np.int8)
+            edges = np.flatnonzero(np.diff(column))
+            rows.append(set(zip(edges[::2].tolist(), edges[1::2].tolist())))
+        slabs.append({(y0, y1, z0, z1) for (z0, z1), y0, y1 in _merge_runs(rows)})
+    return [(np.array([x0, y0, z0]), np.array([x1, y1, z1]))
+            for (y0, y1, z0, z1), x0, x1 in _merge_runs(slabs)]
+
+
+# Corner i * 4 + j * 2 + k is (x_i, y_j, z_k); triangles wound anticlockwise seen from outside.
+_BOX_FACES = np.array([[0, 1, 2], [1, 3, 2], [4, 6, 5], [5, 6, 7], [0, 4, 1], [1, 4, 5],
+                       [2, 3, 6], [3, 7, 6], [0, 2, 4], [2, 6, 4], [1, 5, 3], [3, 5, 7]], dtype=np.int32)
+
+
+def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64)
+    return lo + corners * (hi - lo)
+
+
+def _surface(grid: np.ndarray, origin: np.ndarray, voxel_m: float) -> trimesh.Trimesh:
+    """Return the closed staircase surface of the filled cells: faces between filled and empty."""
+    vertices, faces = [], []
+    for axis in range(3):
+        for direction in (-1, 1):
+            neighbour = np.roll(grid, -direction, axis=axis)
+            exposed = np.argwhere(grid & ~neighbour)
+            if not len(exposed):
+                continue
+            square = _face_square(axis, direction)               # (4, 3) corner offsets, counter-clockwise
+            corners = exposed[:, None, :] + square[None]
+            base = sum(len(v) for v in vertices)
+            vertices.append(corners.reshape(-1, 3))
+            quads = base + np.arange(len(exposed))[:, None] * 4
+            faces.append(np.concatenate([quads + [0, 1, 2], quads + [0, 2, 3]]))
+    return trimesh.Trimesh(np.concatenate(vertices) * voxel_m + origin, np.concatenate(faces), process=True)
+
+
+def _face_square(axis: int, direction: int) -> np.ndarray:
+    """Return the corners of a cell's face on side ``direction`` of ``axis``, anticlockwise seen outside."""
+    u, v = (axis + 1) % 3, (axis + 2) % 3
+    offset = np.zeros(3)
+    offset[axis] = 1.0 if direction > 0 else 0.0
+    square = []
+    for a, b in ((0, 0), (1, 0), (1, 1), (0, 1)):
+        corner = offset.copy()
+        corner[u], corner[v] = a, b
+        square.append(corner)
+    square = np.array(square)
+    return square if direction > 0 else square[::-1]
+
+
+def _pieces_hash(points: np.ndarray, method: str) -> str:
+    digest = hashlib.sha256(np.ascontiguousarray(points, dtype=np.float64).tobytes())
+    digest.update(method.encode())
+    return digest.hexdigest()[:24]
+
+
+def voxel_model(points: np.ndarray, voxel_m: float | None = None, lattice: bool = False) -> tuple:
+    """Return (closed surface, ConvexPieces of merged boxes) of the filled occupancy of ``points``.
+
+    ``lattice``: the points come from a camera's pixel rays (a single view), see ``_occupancy``.
+    """
+    voxel_m = voxel_m or voxel_size_m(points)
+    grid, origin = _occupancy(points, voxel_m, lattice)
+    boxes = _boxes(grid)
+    vertices = [_box_vertices(origin + lo * voxel_m, origin + hi * voxel_m) for lo, hi in boxes]
+    pieces = ConvexPieces(vertices, [_BOX_FACES] * len(vertices), _pieces_hash(points, f'voxels{voxel_m}'))
+    return _surface(grid, origin, voxel_m), pieces
+
+
+def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MODEL,
+                          viewpoint=None) -> CloudModel:
+    """Build collision model ``model`` of a cloud (N, 3); ``viewpoint``: camera position of a single view.
+
+    Raises ReconstructionError for an unusable cloud (too few points, NaN, flat) or viewpoint.
+    """
+    check_model(model)
+    started = time.perf_counter()
+    points = check_cloud(points)
+    points = check_cloud(drop_outliers(points))
+    if model == 'poisson':
+        mesh, method = reconstruct_mesh(points, viewpoint=viewpoint)
+        return CloudModel(mesh, None, method, time.perf_counter() - started, len(points))
+    view = 'single-view' if viewpoint is not None else 'full'
+    voxel_m = voxel_size_m(points)
+    solid = occluded_points(points, viewpoint, voxel_m / 2) if viewpoint is not None else points
+    if model == 'convex-hull':
+        hull = trimesh.Trimesh(solid).convex_hull
+        pieces = ConvexPieces([np.asarray(hull.vertices)], [np.asarray(hull.faces, dtype=np.int32)],
+                              _pieces_hash(solid, 'hull'))
+        return CloudModel(hull, pieces, f'convex-hull/{view}', time.perf_counter() - started, len(points))
+    mesh, pieces = voxel_model(solid, voxel_m, lattice=viewpoint is not None)
+    return CloudModel(mesh, pieces, f'voxels/{view}/{voxel_m * 1000:.1f}mm', time.perf_counter() - started,
+                      len(points))
