@@ -23,6 +23,7 @@ from dexgrasp_hands.objects import estimate_normals
 from .selection import select_functional_grasp, SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
+POLL_S = 0.2        # how often a waiting plan looks at the graph (server count, cancel)
 
 
 class PlanError(Exception):
@@ -45,6 +46,8 @@ class PlanSettings:
     validate_timeout_s: float = 120.0
     segment_timeout_s: float = 30.0
     service_wait_s: float = 10.0            # DDS discovery of a peer can take seconds on a loaded machine
+    max_plans_in_flight: int = 4            # one more is refused at once ("busy"); < the executor's threads
+    peer_lost_s: float = 0.5                # a stage fails once its service has had no server for this long
     affordance_threshold: float = -1.0       # < 0: the threshold the affordance node reports
     selection: SelectionConfig = field(default_factory=SelectionConfig)
 
@@ -79,6 +82,8 @@ class Planner:
         self.logger = logger
         self._hand_models = {}
         self._hand_lock = threading.Lock()
+        self._admission_lock = threading.Lock()
+        self._in_flight = 0
 
     # ------------------------------------------------------------------ checks
     def check_request(self, cloud, affordance: str, hand: str, num_candidates: int):
@@ -103,7 +108,35 @@ class Planner:
     # ------------------------------------------------------------------ the plan
     def plan(self, request_id: str, cloud, mesh, affordance: str, hand: str, num_candidates: int, seed: int,
              report=lambda stage, progress: None, cancelled=lambda: False) -> PlanResult:
-        """Run the whole plan; raise PlanError naming the stage that failed."""
+        """Run the whole plan; raise PlanError naming the stage that failed.
+
+        Admission is bounded: while ``settings.max_plans_in_flight`` plans run, one more is refused at once
+        (stage 'busy') instead of queueing. A running plan holds its caller's executor thread while it waits
+        for the peers, so the bound stays below the executor's thread count: the threads left over deliver
+        the peers' answers (without it, 8 plans on 8 threads waited for answers nobody could deliver).
+        """
+        self._admit()
+        try:
+            return self._plan(request_id, cloud, mesh, affordance, hand, num_candidates, seed, report,
+                              cancelled)
+        finally:
+            with self._admission_lock:
+                self._in_flight -= 1
+
+    def _admit(self) -> None:
+        with self._admission_lock:
+            limit = self.settings.max_plans_in_flight
+            if self._in_flight >= limit:
+                raise PlanError('busy', f'{self._in_flight} plans in flight, at most {limit} (parameter '
+                                        'max_plans_in_flight); try again when one has finished')
+            self._in_flight += 1
+
+    def in_flight(self) -> int:
+        """How many plans are running now."""
+        with self._admission_lock:
+            return self._in_flight
+
+    def _plan(self, request_id, cloud, mesh, affordance, hand, num_candidates, seed, report, cancelled):
         hand_name, count, points = self.check_request(cloud, affordance, hand, num_candidates)
         timings = {}
         started = time.monotonic()
@@ -111,17 +144,17 @@ class Planner:
         sample_call = self._call('sample', SampleGrasps.Request(
             request_id=request_id, cloud=cloud, hand=hand_name, num_grasps=count, seed=seed))
         segment_call = self._call('segment', SegmentAffordance.Request(cloud=cloud, text=affordance))
-        sampled = self._wait(sample_call, self.settings.sample_timeout_s)
+        sampled = self._wait(sample_call, self.settings.sample_timeout_s, cancelled)
         timings['sample'] = time.monotonic() - started
         self._stop_if(cancelled)
         report('validate', 0.35)
         validate_started = time.monotonic()
         validated = self._wait(self._call('validate', ValidateGrasps.Request(
-            cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s)
+            cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s, cancelled)
         timings['validate'] = time.monotonic() - validate_started
         self._stop_if(cancelled)
         report('segment', 0.8)
-        segmented = self._wait(segment_call, self.settings.segment_timeout_s)
+        segmented = self._wait(segment_call, self.settings.segment_timeout_s, cancelled)
         # Ran beside sampling, so it is timed from the start (to now, when it was sent again).
         timings['segment'] = (segment_call.done_at or time.monotonic()) - started
         report('select', 0.9)
@@ -178,15 +211,34 @@ class Planner:
             raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
         return _PendingCall(stage, client, request, self._server_count(client))
 
-    def _wait(self, call: '_PendingCall', timeout_s: float):
+    def _wait(self, call: '_PendingCall', timeout_s: float, cancelled=lambda: False):
+        """Wait for a stage's answer; raise PlanError on timeout, cancel, refusal, or a vanished service.
+
+        The graph's server count is polled every ``POLL_S``: a service that has had no server for
+        ``settings.peer_lost_s`` (its node stopped; a SIGKILLed node only once DDS drops it) fails the stage
+        at once instead of after its timeout; a changed count sends the request again.
+        """
         deadline = time.monotonic() + timeout_s
-        while not call.event.wait(min(0.5, max(0.0, deadline - time.monotonic()))):
-            if time.monotonic() >= deadline:
-                call.client.remove_pending_request(call.future)
-                self._renew(call.stage, call.client)
+        lost_since = None
+        while not call.event.wait(min(POLL_S, max(0.0, deadline - time.monotonic()))):
+            now = time.monotonic()
+            if now >= deadline:
+                self._abandon(call)
                 raise PlanError(call.stage, f'no answer from {call.client.srv_name} within {timeout_s:.1f} s '
                                             f'(parameter {call.stage}_timeout_s)')
+            if cancelled():
+                self._abandon(call)
+                raise PlanError('cancel', f'the goal was cancelled while waiting for {call.client.srv_name}')
             servers = self._server_count(call.client)
+            if servers == 0:
+                lost_since = now if lost_since is None else lost_since
+                if now - lost_since >= self.settings.peer_lost_s:
+                    self._abandon(call)
+                    raise PlanError(call.stage, f'{call.client.srv_name} went away while the request was '
+                                                f'pending (its node stopped or died); no server for '
+                                                f'{now - lost_since:.1f} s (parameter peer_lost_s)')
+                continue
+            lost_since = None
             if servers != call.servers and servers > 0:
                 self.logger.info(f'{call.client.srv_name}: {call.servers} -> {servers} servers; '
                                  'sending again')
@@ -198,6 +250,10 @@ class Planner:
         if not response.success:
             raise PlanError(call.stage, f'{call.client.srv_name} refused: {response.message}')
         return response
+
+    def _abandon(self, call: '_PendingCall') -> None:
+        call.client.remove_pending_request(call.future)
+        self._renew(call.stage, call.client)
 
     def _server_count(self, client) -> int:
         return self.count_servers(client.srv_name) if self.count_servers else -1

@@ -28,6 +28,11 @@ from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings
 from .selection import SelectionConfig
 
+EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight stays below it
+# A burst of requests waits in the service's DDS queue until a thread takes it; at the default depth of 10 the
+# rest are dropped without a word (32 at once: 12 never answered). The queue holds any burst we then refuse.
+REQUEST_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 RESULT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -52,6 +57,10 @@ PARAMETERS = {
     'segment_timeout_s': (30.0, _float('seconds to wait for the affordance node', 0.1, 3600.0)),
     'service_wait_s': (10.0, _float('seconds to wait for a peer service to appear before giving up',
                                     0.0, 600.0)),
+    'max_plans_in_flight': (4, _integer('plans run at once; one more is refused at once ("busy"); below the '
+                                        f'executor\'s {EXECUTOR_THREADS} threads', 1, EXECUTOR_THREADS - 2)),
+    'peer_lost_s': (0.5, _float('a stage fails once its peer service has had no server this long',
+                                0.0, 60.0)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
     'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
@@ -91,11 +100,13 @@ class SelectorNode(Node):
                                  qos_profile_sensor_data, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_subscription(String, '~/affordance', self._on_affordance_text, 10, callback_group=serve)
         self.create_service(PlanFunctionalGrasp, '/dexgrasp/plan_functional_grasp', self._on_plan_request,
-                            callback_group=serve)
+                            qos_profile=REQUEST_QOS, callback_group=serve)
         self._action_server = ActionServer(self, PlanAction, '/dexgrasp/plan_functional_grasp', self._on_goal,
                                            goal_callback=lambda goal: GoalResponse.ACCEPT,
                                            cancel_callback=lambda goal: CancelResponse.ACCEPT,
-                                           callback_group=serve)
+                                           goal_service_qos_profile=REQUEST_QOS,
+                                           result_service_qos_profile=REQUEST_QOS,
+                                           cancel_service_qos_profile=REQUEST_QOS, callback_group=serve)
         self.best_publisher = self.create_publisher(Grasp, '~/best_grasp', RESULT_QOS)
         self.candidates_publisher = self.create_publisher(GraspArray, '~/candidates', RESULT_QOS)
         self.affordance_publisher = self.create_publisher(AffordanceMap, '~/affordance_map', RESULT_QOS)
@@ -115,7 +126,8 @@ class SelectorNode(Node):
             default_hand=value('hand'), default_candidates=value('num_candidates'),
             max_candidates=value('max_candidates'), sample_timeout_s=value('sample_timeout_s'),
             validate_timeout_s=value('validate_timeout_s'), segment_timeout_s=value('segment_timeout_s'),
-            service_wait_s=value('service_wait_s'),
+            service_wait_s=value('service_wait_s'), max_plans_in_flight=value('max_plans_in_flight'),
+            peer_lost_s=value('peer_lost_s'),
             affordance_threshold=value('affordance_threshold'),
             selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m')))
 
@@ -211,7 +223,7 @@ def main(args=None):
     """Run the selector node with a multithreaded executor (plans wait on peers without blocking it)."""
     rclpy.init(args=args if args is not None else sys.argv)
     node = SelectorNode()
-    executor = MultiThreadedExecutor(num_threads=8)
+    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
     executor.add_node(node)
     try:
         executor.spin()
