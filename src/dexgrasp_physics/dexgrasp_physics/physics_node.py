@@ -27,6 +27,7 @@ from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import ValidateGrasps
 
+from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
 from .collision import DecompositionError
 from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
 from .reconstruction import ReconstructionError
@@ -69,6 +70,10 @@ class PhysicsNode(Node):
                       'physics steps per 1/60 s control step (more: finer timestep, slower)')
         self._declare('workers', 0, 'simulation worker processes; 0 = one per CPU core')
         self._declare('cache_dir', '', 'where convex decompositions are cached; empty = ~/.cache/dexgrasp')
+        self._declare('collision_model', DEFAULT_COLLISION_MODEL, 'how an object cloud becomes a collision '
+                      f'model: {", ".join(COLLISION_MODELS)} (dexgrasp_physics README)')
+        self._declare('single_view', False, 'the cloud is one depth view in its camera frame: the frame '
+                      'origin is the viewpoint and the unseen side is completed')
         self._validator = self._make_validator(self._current())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         work = MutuallyExclusiveCallbackGroup()        # one validation at a time: they share the workers
@@ -95,19 +100,24 @@ class PhysicsNode(Node):
 
     def _current(self, overrides=None) -> dict:
         values = {name: self.get_parameter(name).value
-                  for name in ('protocol', 'threshold_m', 'refinement', 'substeps', 'workers', 'cache_dir')}
+                  for name in ('protocol', 'threshold_m', 'refinement', 'substeps', 'workers', 'cache_dir',
+                               'collision_model', 'single_view')}
         values.update(overrides or {})
         return values
 
     @staticmethod
     def _params(values: dict) -> PhysicsParams:
+        if values['collision_model'] not in COLLISION_MODELS:
+            raise ParameterError(f'collision_model {values["collision_model"]!r}; expected one of '
+                                 f'{list(COLLISION_MODELS)}')
         params = PhysicsParams(protocol=values['protocol'], threshold_m=float(values['threshold_m']))
         return params.with_changes(refinement__enabled=bool(values['refinement']),
                                    solver__substeps=int(values['substeps']))
 
     def _make_validator(self, values: dict) -> PhysicsValidator:
         workers = int(values['workers']) or None
-        return PhysicsValidator(self._params(values), workers=workers, cache_dir=values['cache_dir'] or None)
+        return PhysicsValidator(self._params(values), workers=workers, cache_dir=values['cache_dir'] or None,
+                                collision_model=values['collision_model'])
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         values = self._current({p.name: p.value for p in parameters})
@@ -124,6 +134,7 @@ class PhysicsNode(Node):
             self._validator.close()
             self._validator = self._make_validator(values)
         self._validator.params = params
+        self._validator.collision_model = values['collision_model']
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ requests
@@ -137,7 +148,9 @@ class PhysicsNode(Node):
                 raise BadRequest(f'cloud is in frame {cloud_msg.header.frame_id!r}, grasps in {frame_id!r}; '
                                  'send both in the same frame')
             points = cloud_to_xyz(cloud_msg, CloudCheck())
-        return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points)
+        viewpoint = (0.0, 0.0, 0.0) if self.get_parameter('single_view').value else None
+        return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points,
+                                              viewpoint=viewpoint)
 
     def _validate(self, grasps_msg: GraspArray, cloud_msg, mesh_msg):
         if not grasps_msg.grasps:
