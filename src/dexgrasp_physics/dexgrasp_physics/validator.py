@@ -5,8 +5,12 @@ Usage::
     validator = PhysicsValidator(PhysicsParams(protocol='paper'), workers=2)
     target = validator.prepare_object(mesh=load_object('contactdb+mug').mesh)     # or cloud=points
     result = validator.validate(grasps, target)       # GraspSet, refined, with extras filled
+
+Any frame: an object far from its frame's origin (a robot's base or map frame) is moved next to it by whole
+metres before anything is built (``frame_offset``), the grasps with it, and the results move back: objects
+at 0, 2, 5 or 100 m get the same verdicts, and one within 0.5 m of the origin is used exactly as given.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 import hashlib
 import time
 
@@ -44,6 +48,7 @@ class PreparedObject:
     geometry: ObjectGeometry
     pieces: ConvexPieces
     reconstruction: str          # '' when the mesh was given, else the reconstruction method
+    origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))   # where mesh's origin is, input frame
 
 
 @dataclass
@@ -95,10 +100,19 @@ class PhysicsValidator:
         """
         reconstruction = ''
         pieces = None
+        if mesh is None and cloud is None:
+            raise ValueError('give an object mesh or a cloud to reconstruct one from')
         if mesh is None:
-            if cloud is None:
-                raise ValueError('give an object mesh or a cloud to reconstruct one from')
             cloud = check_cloud(cloud)
+        offset = frame_offset(mesh.vertices if mesh is not None else cloud)
+        if offset.any():                        # everything below is built next to the origin
+            if mesh is not None:
+                mesh = mesh.copy()
+                mesh.apply_translation(-offset)
+            else:
+                cloud = cloud - offset
+                viewpoint = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - offset
+        if mesh is None:
             model = check_model(collision_model or self.collision_model)
             digest = hashlib.sha256(np.ascontiguousarray(cloud).tobytes())
             view = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64).tolist()
@@ -113,13 +127,16 @@ class PhysicsValidator:
         if pieces.mesh_hash not in self._objects:
             self._objects[pieces.mesh_hash] = PreparedObject(mesh, ObjectGeometry(mesh), pieces,
                                                              reconstruction)
-        return self._objects[pieces.mesh_hash]
+        prepared = self._objects[pieces.mesh_hash]
+        return replace(prepared, origin_m=offset) if offset.any() else prepared
 
     def validate(self, grasps: GraspSet, target: PreparedObject, record_trajectories: bool = False,
                  params: PhysicsParams | None = None) -> tuple:
         """Return (refined GraspSet with the verdicts in extras, ValidationDetails)."""
         params = params or self.params
         started = time.perf_counter()
+        origin = np.asarray(target.origin_m, dtype=np.float64)
+        grasps = _moved(grasps, -origin)             # into the prepared object's frame
         hand_model = self.hand_model(grasps.hand)
         config = _initial_config(hand_model, grasps)
         refined = config
@@ -135,9 +152,35 @@ class PhysicsValidator:
         settled = np.stack([o.settled_config for o in outcomes])
         result = _result_set(grasps, refined, outcomes, penetration, params)
         result.extras['settled_penetration_m'] = penetration_depth(hand_model, settled, target.geometry)
-        details = ValidationDetails(config, refined, settled, [o.trajectory_m for o in outcomes],
+        configs = [_moved_config(c, origin) for c in (config, refined, settled)]
+        details = ValidationDetails(*configs, [o.trajectory_m for o in outcomes],
                                     time.perf_counter() - started)
-        return result, details
+        return _moved(result, origin), details
+
+
+def frame_offset(points: np.ndarray) -> np.ndarray:
+    """Whole metres (3,) to subtract from an object's coordinates to bring it next to the origin.
+
+    Its bounding-box centre rounded to the metre: 0 for an object within 0.5 m of the origin (used exactly as
+    given, so its decomposition cache and verdicts stay what they were), and an exact shift otherwise.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return np.round((points.min(axis=0) + points.max(axis=0)) / 2) + 0.0
+
+
+def _moved(grasps: GraspSet, offset: np.ndarray) -> GraspSet:
+    if not offset.any():
+        return grasps
+    return GraspSet(grasps.hand, grasps.rotation, np.asarray(grasps.translation, dtype=np.float64) + offset,
+                    grasps.theta, grasps.object_name, grasps.frame_id, dict(grasps.extras))
+
+
+def _moved_config(config: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    if not offset.any():
+        return config
+    config = np.array(config, dtype=np.float64)
+    config[:, :3] += offset
+    return config
 
 
 def _initial_config(hand_model: HandModel, grasps: GraspSet) -> np.ndarray:

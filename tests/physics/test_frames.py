@@ -1,0 +1,64 @@
+"""Frame independence of the Physics Discriminator.
+
+The same object and grasps anywhere in the frame give the same verdicts, and the refined grasps come back in
+the input frame.
+"""
+import numpy as np
+import pytest
+import trimesh
+
+from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.objects import sample_object_cloud
+from dexgrasp_physics.synthetic import closing_grasps
+from dexgrasp_physics.validator import frame_offset
+
+OFFSETS = ([2.0, 0.0, 0.0], [0.0, -5.0, 0.0], [100.0, 0.0, 0.0], [3.3, -4.6, 2.2])
+
+
+def _shifted(grasps: GraspSet, offset) -> GraspSet:
+    return GraspSet(grasps.hand, grasps.rotation, grasps.translation + offset, grasps.theta)
+
+
+@pytest.fixture(scope='module')
+def at_origin(validator, cylinder_target):
+    grasps = closing_grasps(validator.hand_model('ezgripper'), cylinder_target.geometry, 8, seed=0)
+    result, _ = validator.validate(grasps, cylinder_target)
+    assert result.extras['valid'].any()
+    return grasps, result
+
+
+@pytest.mark.parametrize('offset', OFFSETS)
+def test_a_mesh_anywhere_in_the_frame_gives_the_same_verdicts(validator, cylinder, at_origin, offset):
+    grasps, reference = at_origin
+    offset = np.asarray(offset)
+    mesh = cylinder.copy()
+    mesh.apply_translation(offset)
+    target = validator.prepare_object(mesh=mesh)
+    np.testing.assert_array_equal(target.origin_m, np.round(offset))
+    result, details = validator.validate(_shifted(grasps, offset), target)
+    np.testing.assert_array_equal(result.extras['valid'], reference.extras['valid'])
+    # Whole-metre offsets are exact; a residual one moves the float32 hand kinematics by micrometres.
+    np.testing.assert_allclose(result.translation, reference.translation + offset, atol=1e-4)
+    np.testing.assert_allclose(result.theta, reference.theta, atol=1e-3)
+    held = reference.extras['valid']          # a dropped object's flight is chaotic; a held one's is not
+    np.testing.assert_allclose(result.extras['displacement_m'][held],
+                               reference.extras['displacement_m'][held], atol=2e-3)
+    np.testing.assert_allclose(details.refined_config[:, :3], result.translation, atol=1e-9)
+
+
+def test_a_cloud_100_m_away_gives_the_same_verdicts(validator, cylinder):
+    points = sample_object_cloud(cylinder, 1024, 0).points.astype(np.float64)
+    near = validator.prepare_object(cloud=points)
+    far = validator.prepare_object(cloud=points + [100.0, 0.0, 0.0])
+    assert not near.origin_m.any() and far.origin_m.tolist() == [100.0, 0.0, 0.0]
+    grasps = closing_grasps(validator.hand_model('ezgripper'), near.geometry, 6, seed=1)
+    reference, _ = validator.validate(grasps, near)
+    result, _ = validator.validate(_shifted(grasps, [100.0, 0.0, 0.0]), far)
+    np.testing.assert_array_equal(result.extras['valid'], reference.extras['valid'])
+    np.testing.assert_allclose(result.translation, reference.translation + [100.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_frame_offset_is_whole_metres_and_zero_near_the_origin():
+    box = trimesh.creation.box([0.1, 0.2, 0.3]).vertices
+    assert not frame_offset(box + [0.45, -0.3, 0.0]).any()
+    assert frame_offset(box + [2.4, -0.6, 99.7]).tolist() == [2.0, -1.0, 100.0]
