@@ -62,3 +62,17 @@ def test_frame_offset_is_whole_metres_and_zero_near_the_origin():
     box = trimesh.creation.box([0.1, 0.2, 0.3]).vertices
     assert not frame_offset(box + [0.45, -0.3, 0.0]).any()
     assert frame_offset(box + [2.4, -0.6, 99.7]).tolist() == [2.0, -1.0, 100.0]
+
+
+def test_more_grasps_than_the_cap_are_refused_before_any_work(cylinder_target):
+    from dexgrasp_physics.params import PhysicsParams
+    from dexgrasp_physics.validator import GraspInputError, PhysicsValidator
+    judge = PhysicsValidator(PhysicsParams(), workers=1, max_grasps=4)
+    try:
+        grasps = GraspSet('ezgripper', np.tile(np.eye(3), (5, 1, 1)), np.zeros((5, 3)),
+                          np.zeros((5, judge.hand_model('ezgripper').dof)))
+        with pytest.raises(GraspInputError, match='5 grasps in one request; at most 4'):
+            judge.validate(grasps, cylinder_target)
+        assert judge.pool.workers == 1
+    finally:
+        judge.close()

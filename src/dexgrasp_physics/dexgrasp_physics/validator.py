@@ -34,6 +34,7 @@ HAND_SURFACE_POINTS = 1024      # for refinement and penetration (HandModel's de
 
 
 NEAR_SURFACE_M = 0.01          # hand points farther out than this cannot be inside the object
+MAX_GRASPS_PER_REQUEST = 1024  # = the selector's max_candidates and the sampler's MAX_GRASPS (minutes of CPU)
 
 
 class GraspInputError(ValueError):
@@ -66,12 +67,15 @@ class PhysicsValidator:
     """Refinement + six-direction test + penetration depth, with cached hand models, objects and scenes."""
 
     def __init__(self, params: PhysicsParams = PhysicsParams(), workers: int | None = None, cache_dir=None,
-                 coacd: CoacdSettings = CoacdSettings(), collision_model: str = DEFAULT_COLLISION_MODEL):
+                 coacd: CoacdSettings = CoacdSettings(), collision_model: str = DEFAULT_COLLISION_MODEL,
+                 max_grasps: int = MAX_GRASPS_PER_REQUEST):
         """Keep the settings; hand models, objects and worker processes are made when first needed.
 
-        ``collision_model``: how a cloud becomes a collision model (``cloud_models.COLLISION_MODELS``).
+        ``collision_model``: how a cloud becomes a collision model (``cloud_models.COLLISION_MODELS``);
+        ``max_grasps``: more grasps in one ``validate`` call are refused (GraspInputError) before any work.
         """
         self.params = params
+        self.max_grasps = int(max_grasps)
         self.collision_model = check_model(collision_model)
         self.cache_dir = cache_dir
         self.coacd = coacd
@@ -135,6 +139,9 @@ class PhysicsValidator:
         """Return (refined GraspSet with the verdicts in extras, ValidationDetails)."""
         params = params or self.params
         started = time.perf_counter()
+        if len(grasps) > self.max_grasps:
+            raise GraspInputError(f'{len(grasps)} grasps in one request; at most {self.max_grasps} '
+                                  '(split the request, or raise max_grasps)')
         origin = np.asarray(target.origin_m, dtype=np.float64)
         grasps = _moved(grasps, -origin)             # into the prepared object's frame
         hand_model = self.hand_model(grasps.hand)
