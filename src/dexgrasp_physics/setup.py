@@ -22,6 +22,7 @@ setup(
             'validate_grasps = dexgrasp_physics.cli:main',
             'benchmark_physics = dexgrasp_physics.benchmark:main',
             'crosscheck_physics = dexgrasp_physics.crosscheck:main',
+            'crosscheck_reconstruction = dexgrasp_physics.crosscheck_reconstruction:main',
             'reconstruction_chamfer = dexgrasp_physics.reconstruction_report:main',
         ],
     },

@@ -30,12 +30,13 @@ import time
 import numpy as np
 import open3d as o3d
 from scipy import ndimage
+from scipy.spatial import cKDTree
 import trimesh
 
 from .collision import ConvexPieces
-from .reconstruction import check_cloud, reconstruct_mesh, ReconstructionError
+from .reconstruction import check_cloud, oriented_normals, reconstruct_mesh, ReconstructionError
 
-COLLISION_MODELS = ('voxels', 'convex-hull', 'poisson')
+COLLISION_MODELS = ('voxels', 'voxels-raw', 'convex-hull', 'poisson')
 DEFAULT_COLLISION_MODEL = 'poisson'   # what the validator did before; crosscheck_reconstruction chooses
 VOXELS_PER_EXTENT = 28            # grid cells along the object's longest side
 MIN_VOXEL_M, MAX_VOXEL_M = 0.003, 0.008
@@ -197,16 +198,44 @@ def _pieces_hash(points: np.ndarray, method: str) -> str:
     return digest.hexdigest()[:24]
 
 
-def voxel_model(points: np.ndarray, voxel_m: float | None = None, lattice: bool = False) -> tuple:
+def _trim_outside(grid: np.ndarray, origin: np.ndarray, voxel_m: float, surface: tuple) -> np.ndarray:
+    """Empty the rim cells whose centre lies outside the measured surface (points, outward normals).
+
+    A cell holding a surface point reaches up to a whole cell beyond the surface (half a cell on average):
+    an inflated object holds grasps that close on air. A rim cell within one cell of a surface point, on
+    its outer side, is emptied when the cell inward of it (against the normal) stays filled, so a wall one
+    cell thick keeps its cell. The rim then lies half a cell either side of the surface, zero on average.
+    """
+    points, normals = surface
+    structure = ndimage.generate_binary_structure(3, 1)
+    rim = np.argwhere(grid & ~ndimage.binary_erosion(grid, structure))
+    centres = origin + (rim + 0.5) * voxel_m
+    distance, nearest = cKDTree(points).query(centres)
+    outside = (distance < voxel_m) & (((centres - points[nearest]) * normals[nearest]).sum(axis=1) > 0)
+    inward = np.floor((centres - normals[nearest] * voxel_m - origin) / voxel_m).astype(int)
+    inward = np.clip(inward, 0, np.array(grid.shape) - 1)
+    drop = outside & grid[tuple(inward.T)]
+    trimmed = grid.copy()
+    trimmed[tuple(rim[drop].T)] = False
+    return trimmed
+
+
+def voxel_model(points: np.ndarray, voxel_m: float | None = None, lattice: bool = False,
+                surface: tuple | None = None) -> tuple:
     """Return (closed surface, ConvexPieces of merged boxes) of the filled occupancy of ``points``.
 
     ``lattice``: the points come from a camera's pixel rays (a single view), see ``_occupancy``.
+    ``surface``: (points, outward normals) of the measured surface: the rim is trimmed to it
+    (``_trim_outside``).
     """
     voxel_m = voxel_m or voxel_size_m(points)
     grid, origin = _occupancy(points, voxel_m, lattice)
+    if surface is not None:
+        grid = _trim_outside(grid, origin, voxel_m, surface)
     boxes = _boxes(grid)
     vertices = [_box_vertices(origin + lo * voxel_m, origin + hi * voxel_m) for lo, hi in boxes]
-    pieces = ConvexPieces(vertices, [_BOX_FACES] * len(vertices), _pieces_hash(points, f'voxels{voxel_m}'))
+    pieces = ConvexPieces(vertices, [_BOX_FACES] * len(vertices),
+                          _pieces_hash(points, f'voxels{voxel_m},trimmed={surface is not None}'))
     return _surface(grid, origin, voxel_m), pieces
 
 
@@ -231,6 +260,8 @@ def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MOD
         pieces = ConvexPieces([np.asarray(hull.vertices)], [np.asarray(hull.faces, dtype=np.int32)],
                               _pieces_hash(solid, 'hull'))
         return CloudModel(hull, pieces, f'convex-hull/{view}', time.perf_counter() - started, len(points))
-    mesh, pieces = voxel_model(solid, voxel_m, lattice=viewpoint is not None)
-    return CloudModel(mesh, pieces, f'voxels/{view}/{voxel_m * 1000:.1f}mm', time.perf_counter() - started,
+    # For a single view, normals towards the camera are the seen surface's outward ones.
+    surface = (points, oriented_normals(points, viewpoint)) if model == 'voxels' else None
+    mesh, pieces = voxel_model(solid, voxel_m, lattice=viewpoint is not None, surface=surface)
+    return CloudModel(mesh, pieces, f'{model}/{view}/{voxel_m * 1000:.1f}mm', time.perf_counter() - started,
                       len(points))

@@ -51,6 +51,11 @@ def _oriented_cloud(points: np.ndarray, viewpoint=None) -> o3d.geometry.PointClo
     return cloud
 
 
+def oriented_normals(points: np.ndarray, viewpoint=None) -> np.ndarray:
+    """Return unit normals (N, 3) of a cloud: towards ``viewpoint`` (a single view), else outward."""
+    return np.asarray(_oriented_cloud(np.asarray(points, dtype=np.float64), viewpoint).normals)
+
+
 def _as_trimesh(mesh: o3d.geometry.TriangleMesh) -> trimesh.Trimesh:
     result = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles), process=True)
     result.update_faces(result.nondegenerate_faces())

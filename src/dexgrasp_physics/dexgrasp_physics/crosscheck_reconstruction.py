@@ -1,0 +1,251 @@
+"""crosscheck_reconstruction: do verdicts on a collision model of a cloud hold on the true mesh.
+
+    crosscheck_reconstruction [--objects A B ...] [--hands allegro shadowhand] [--grasps 16] [--views 2]
+                              [--models voxels convex-hull poisson] [--out out/crosscheck_reconstruction]
+
+For every object, cloud and hand: the shipped sampler samples ``--grasps`` grasps from the cloud (as the
+graph would), the Physics Discriminator judges them on each collision model of the cloud and on the true
+mesh. Clouds: one full cloud (``--points`` Poisson-disk samples of the true surface, a fused scan) and
+``--views`` single depth views (``dexgrasp_hands.camera``, 160 x 120 pixels, 60 degrees, 0.5 m away, 30
+degrees above the object, default sensor noise, points in the object frame, the camera position given as
+viewpoint). Reported per (cloud kind, hand, model): false-pass rate (judged valid on the model, invalid
+on the mesh, over all judged valid on the model), recall (valid on both over valid on the mesh), Chamfer
+distance of the model's surface to the mesh, seconds from cloud to prepared object (collision model,
+surface samples for the refinement, CoACD where the model needs it) per cloud.
+
+Rows go to ``<out>/rows.jsonl`` as they are made; a rerun with the same ``--out`` skips the rows it has
+(resumable). ``<out>/table.md`` and ``<out>/crosscheck.png`` are written from all rows at the end.
+"""
+import argparse
+from dataclasses import asdict, dataclass
+import json
+from pathlib import Path
+import time
+import zlib
+
+import numpy as np
+
+from dexgrasp_hands.camera import DepthNoise, look_at, orbit_eye, PinholeIntrinsics, render_depth_view
+from dexgrasp_hands.hand_specs import hand_spec
+from dexgrasp_hands.objects import load_object, sample_object_cloud
+
+from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
+from .params import PhysicsParams
+from .reconstruction import chamfer_mm, ReconstructionError
+from .validator import PhysicsValidator
+
+# Four of the MultiDex test objects and four meshes the sampler never saw in training (not in the split).
+DEFAULT_OBJECTS = ('contactdb+rubber_duck', 'contactdb+water_bottle', 'ycb+pear', 'contactdb+camera',
+                   'contactdb+mug', 'contactdb+cup', 'ycb+mug', 'ycb+windex_bottle')
+VIEW_DISTANCE_M, VIEW_ELEVATION_DEG, VIEW_FIRST_AZIMUTH_DEG = 0.5, 30.0, 30.0
+INTRINSICS = PinholeIntrinsics.from_fov(160, 120, 60.0)
+
+
+@dataclass
+class Row:
+    """The verdicts of one (object, cloud, hand, collision model)."""
+
+    object_name: str
+    view: str                 # 'full' or 'view<k>'
+    hand: str
+    model: str
+    method: str
+    points: int
+    truth_valid: list
+    model_valid: list
+    chamfer_mm: float
+    build_s: float            # cloud -> prepared object (model, surface samples, CoACD where used)
+    error: str = ''
+
+    @property
+    def key(self) -> tuple:
+        """Return (object, view, hand, model): what a resumed run skips."""
+        return (self.object_name, self.view, self.hand, self.model)
+
+
+def object_clouds(mesh, n_points: int, n_views: int, seed: int = 0) -> list:
+    """Return [(view name, points (N, 3) in the object frame, viewpoint or None)]: full, then single views."""
+    clouds = [('full', sample_object_cloud(mesh, n_points, seed).points.astype(np.float64), None)]
+    for k in range(n_views):
+        eye = orbit_eye(VIEW_FIRST_AZIMUTH_DEG + 360.0 * k / max(n_views, 1), VIEW_ELEVATION_DEG,
+                        VIEW_DISTANCE_M)
+        view = render_depth_view(mesh, look_at(eye), INTRINSICS, DepthNoise(), seed=seed + k)
+        clouds.append((f'view{k}', view.points('object'), view.eye))
+    return clouds
+
+
+def read_rows(path: Path) -> list:
+    """Return the rows stored in ``path`` (a JSON object per line), [] when it does not exist."""
+    if not path.exists():
+        return []
+    return [Row(**json.loads(line)) for line in path.read_text().splitlines() if line.strip()]
+
+
+def summarize(rows: list) -> list:
+    """Aggregate rows per (cloud kind, hand, model): [dict] with counts, rates, Chamfer, build time."""
+    groups = {}
+    for row in rows:
+        kind = 'full' if row.view == 'full' else 'single'
+        groups.setdefault((kind, row.hand, row.model), []).append(row)
+    summary = []
+    for (kind, hand, model), group in sorted(groups.items()):
+        ok = [r for r in group if not r.error]
+        truth = np.concatenate([r.truth_valid for r in ok]).astype(bool) if ok else np.zeros(0, bool)
+        judged = np.concatenate([r.model_valid for r in ok]).astype(bool) if ok else np.zeros(0, bool)
+        passes, truth_passes = int(judged.sum()), int(truth.sum())
+        false_passes = int((judged & ~truth).sum())
+        summary.append(dict(
+            kind=kind, hand=hand, model=model, clouds=len(group), failed_clouds=len(group) - len(ok),
+            grasps=len(truth), truth_valid=truth_passes, model_valid=passes, false_passes=false_passes,
+            false_pass_rate=false_passes / passes if passes else float('nan'),
+            recall=int((judged & truth).sum()) / truth_passes if truth_passes else float('nan'),
+            agreement=float((judged == truth).mean()) if len(truth) else float('nan'),
+            chamfer_mm=float(np.mean([r.chamfer_mm for r in ok])) if ok else float('nan'),
+            build_s=float(np.mean([r.build_s for r in ok])) if ok else float('nan')))
+    return summary
+
+
+def _percent(value: float) -> str:
+    return 'n/a' if np.isnan(value) else f'{value * 100:.0f} %'
+
+
+def markdown_table(summary: list) -> str:
+    """Return the summary as a Markdown table, a line per (cloud kind, hand, model)."""
+    lines = ['| clouds | hand | model | grasps | valid on mesh | valid on model | false passes | recall | '
+             'agreement | Chamfer (mm) | prepare (s/cloud) |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for s in summary:
+        failed = f' ({s["failed_clouds"]} failed)' if s['failed_clouds'] else ''
+        lines.append(f'| {s["kind"]} ({s["clouds"]}{failed}) | {s["hand"]} | {s["model"]} | {s["grasps"]} | '
+                     f'{s["truth_valid"]} | {s["model_valid"]} | {s["false_passes"]} '
+                     f'({_percent(s["false_pass_rate"])}) | {_percent(s["recall"])} | '
+                     f'{_percent(s["agreement"])} | {s["chamfer_mm"]:.2f} | {s["build_s"]:.2f} |')
+    return '\n'.join(lines)
+
+
+def pooled(summary: list) -> list:
+    """Pool the hands: [dict] per (cloud kind, model)."""
+    groups = {}
+    for s in summary:
+        groups.setdefault((s['kind'], s['model']), []).append(s)
+    result = []
+    for (kind, model), group in sorted(groups.items()):
+        passes = sum(s['model_valid'] for s in group)
+        truth = sum(s['truth_valid'] for s in group)
+        false_passes = sum(s['false_passes'] for s in group)
+        true_passes = passes - false_passes
+        result.append(dict(kind=kind, hand='all', model=model, clouds=group[0]['clouds'],
+                           failed_clouds=group[0]['failed_clouds'], grasps=sum(s['grasps'] for s in group),
+                           truth_valid=truth, model_valid=passes, false_passes=false_passes,
+                           false_pass_rate=false_passes / passes if passes else float('nan'),
+                           recall=true_passes / truth if truth else float('nan'),
+                           agreement=float(np.average([s['agreement'] for s in group],
+                                                      weights=[s['grasps'] for s in group])),
+                           chamfer_mm=float(np.mean([s['chamfer_mm'] for s in group])),
+                           build_s=float(np.mean([s['build_s'] for s in group]))))
+    return result
+
+
+def plot(summary: list, path: Path) -> None:
+    """Bars of false-pass rate and recall per (cloud kind, model), hands pooled, with the goals."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = pooled(summary)
+    labels = [f'{r["kind"]}\n{r["model"]}' for r in rows]
+    x = np.arange(len(rows))
+    figure, ax = plt.subplots(figsize=(max(6, 1.2 * len(rows)), 4))
+    ax.bar(x - 0.2, [r['false_pass_rate'] * 100 for r in rows], 0.4, label='false passes')
+    ax.bar(x + 0.2, [r['recall'] * 100 for r in rows], 0.4, label='recall')
+    for goal, style in ((10, ':'), (15, '--'), (80, '-.')):
+        ax.axhline(goal, color='k', linestyle=style, linewidth=0.8)
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel('% (goals: false passes <= 10 full / 15 single, recall >= 80)')
+    ax.set_title('verdicts on a collision model of a cloud vs on the true mesh', fontsize=10)
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _arguments(argv):
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--objects', nargs='+', default=list(DEFAULT_OBJECTS))
+    parser.add_argument('--hands', nargs='+', default=['allegro', 'shadowhand'])
+    parser.add_argument('--grasps', type=int, default=16, help='sampled grasps per (object, cloud, hand)')
+    parser.add_argument('--views', type=int, default=2, help='single depth views per object')
+    parser.add_argument('--points', type=int, default=2048, help='points of the full cloud')
+    parser.add_argument('--models', nargs='+', default=[DEFAULT_COLLISION_MODEL], choices=COLLISION_MODELS)
+    parser.add_argument('--workers', type=int, default=1)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--checkpoint', default=None, help='sampler checkpoint (default: the shipped one)')
+    parser.add_argument('--cache-dir', default=None)
+    parser.add_argument('--out', type=Path, default=Path('out/crosscheck_reconstruction'))
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``crosscheck_reconstruction``."""
+    from tqdm import tqdm
+    from dexgrasp_sampler.sampler import GraspSampler
+    args = _arguments(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows_path = args.out / 'rows.jsonl'
+    rows = read_rows(rows_path)
+    done = {row.key for row in rows}
+    hands = [hand_spec(h).name for h in args.hands]
+    sampler = GraspSampler(args.checkpoint)
+    validator = PhysicsValidator(PhysicsParams(), workers=args.workers, cache_dir=args.cache_dir)
+    bar = tqdm(total=len(args.objects) * (1 + args.views) * len(hands) * len(args.models), unit='row')
+    try:
+        for name in args.objects:
+            truth_mesh = load_object(name).mesh
+            truth = None
+            for view, points, viewpoint in object_clouds(truth_mesh, args.points, args.views, args.seed):
+                todo = [(h, m) for h in hands for m in args.models if (name, view, h, m) not in done]
+                bar.update(len(hands) * len(args.models) - len(todo))
+                if not todo:
+                    continue
+                if truth is None:
+                    truth = validator.prepare_object(mesh=truth_mesh)
+                models = {}
+                for model in sorted({m for _, m in todo}):
+                    started = time.perf_counter()
+                    try:
+                        target = validator.prepare_object(cloud=points, viewpoint=viewpoint,
+                                                          collision_model=model)
+                        models[model] = (target, time.perf_counter() - started,
+                                         chamfer_mm(target.mesh, truth_mesh), '')
+                    except (ReconstructionError, ValueError) as error:
+                        models[model] = (None, time.perf_counter() - started, float('nan'), str(error))
+                for hand in sorted({h for h, _ in todo}):
+                    seed = args.seed * 1000 + zlib.crc32(f'{name}/{view}/{hand}'.encode()) % 1000
+                    grasps = sampler.sample(points, hand, args.grasps, seed=seed, object_name=name).grasps
+                    truth_valid = validator.validate(grasps, truth)[0].extras['valid']
+                    for model in [m for h, m in todo if h == hand]:
+                        target, build_s, chamfer, error = models[model]
+                        judged = (validator.validate(grasps, target)[0].extras['valid'] if target is not None
+                                  else np.zeros(len(grasps), bool))
+                        method = target.reconstruction if target else ''
+                        row = Row(name, view, hand, model, method, len(points),
+                                  truth_valid.astype(int).tolist(), judged.astype(int).tolist(), chamfer,
+                                  build_s, error)
+                        with rows_path.open('a') as stream:
+                            stream.write(json.dumps(asdict(row)) + '\n')
+                        rows.append(row)
+                        bar.update(1)
+    finally:
+        bar.close()
+        validator.close()
+    summary = summarize(rows)
+    table = markdown_table(summary + pooled(summary))
+    (args.out / 'table.md').write_text(table + '\n')
+    plot(summary, args.out / 'crosscheck.png')
+    print(table)
+    print(f'wrote {args.out / "table.md"}, {args.out / "crosscheck.png"}, {rows_path}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
