@@ -60,3 +60,14 @@ def test_clouds_are_one_full_and_the_single_views_with_their_cameras():
         on_box = (np.abs(points) < np.array([0.03, 0.04, 0.05]) + 0.006).all(axis=1)
         assert on_box.mean() > 0.98                   # in the object frame, on the box (but a few outliers)
     assert not np.allclose(clouds[1][2], clouds[2][2])                   # two different viewpoints
+
+
+def test_a_stricter_limit_on_the_model_only_removes_passes():
+    row = _row('full', 'allegro', 'voxels', [1, 1, 0, 0], [1, 1, 1, 0])
+    row.model_displacement_mm = [2.0, 15.0, 12.0, 300.0]
+    row.truth_displacement_mm = [1.0, 1.0, 50.0, 50.0]
+    strict = summarize([row], threshold_m=0.01)[0]
+    loose = summarize([row])[0]
+    assert (loose['model_valid'], loose['false_passes']) == (3, 1)
+    assert (strict['model_valid'], strict['false_passes'], strict['recall']) == (1, 0, 0.5)
+    assert summarize([row], threshold_m=0.02)[0]['model_valid'] == 3

@@ -17,7 +17,7 @@ Rows go to ``<out>/rows.jsonl`` as they are made; a rerun with the same ``--out`
 (resumable). ``<out>/table.md`` and ``<out>/crosscheck.png`` are written from all rows at the end.
 """
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 import json
 from pathlib import Path
 import time
@@ -56,6 +56,9 @@ class Row:
     chamfer_mm: float
     build_s: float            # cloud -> prepared object (model, surface samples, CoACD where used)
     error: str = ''
+    truth_displacement_mm: list = field(default_factory=list)    # per grasp, the largest of the six
+    model_displacement_mm: list = field(default_factory=list)
+    model_penetration_mm: list = field(default_factory=list)
 
     @property
     def key(self) -> tuple:
@@ -81,8 +84,20 @@ def read_rows(path: Path) -> list:
     return [Row(**json.loads(line)) for line in path.read_text().splitlines() if line.strip()]
 
 
-def summarize(rows: list) -> list:
-    """Aggregate rows per (cloud kind, hand, model): [dict] with counts, rates, Chamfer, build time."""
+def model_verdicts(row: Row, threshold_m: float | None = None) -> np.ndarray:
+    """Return the verdicts on the model; with ``threshold_m``, also refused above that displacement."""
+    judged = np.asarray(row.model_valid, dtype=bool)
+    if threshold_m is not None and len(row.model_displacement_mm) == len(judged):
+        judged = judged & (np.asarray(row.model_displacement_mm) < threshold_m * 1000)
+    return judged
+
+
+def summarize(rows: list, threshold_m: float | None = None) -> list:
+    """Aggregate rows per (cloud kind, hand, model): [dict] with counts, rates, Chamfer, build time.
+
+    ``threshold_m``: judge the model's grasps with this displacement limit instead of the protocol's
+    (a stricter rule for an uncertain model; the true mesh keeps the protocol's).
+    """
     groups = {}
     for row in rows:
         kind = 'full' if row.view == 'full' else 'single'
@@ -91,7 +106,8 @@ def summarize(rows: list) -> list:
     for (kind, hand, model), group in sorted(groups.items()):
         ok = [r for r in group if not r.error]
         truth = np.concatenate([r.truth_valid for r in ok]).astype(bool) if ok else np.zeros(0, bool)
-        judged = np.concatenate([r.model_valid for r in ok]).astype(bool) if ok else np.zeros(0, bool)
+        judged = (np.concatenate([model_verdicts(r, threshold_m) for r in ok]) if ok
+                  else np.zeros(0, bool))
         passes, truth_passes = int(judged.sum()), int(truth.sum())
         false_passes = int((judged & ~truth).sum())
         summary.append(dict(
@@ -103,6 +119,10 @@ def summarize(rows: list) -> list:
             chamfer_mm=float(np.mean([r.chamfer_mm for r in ok])) if ok else float('nan'),
             build_s=float(np.mean([r.build_s for r in ok])) if ok else float('nan')))
     return summary
+
+
+def _mm(values_m: np.ndarray) -> list:
+    return [round(float(v) * 1000, 3) for v in values_m]
 
 
 def _percent(value: float) -> str:
@@ -182,6 +202,10 @@ def _arguments(argv):
     parser.add_argument('--checkpoint', default=None, help='sampler checkpoint (default: the shipped one)')
     parser.add_argument('--cache-dir', default=None)
     parser.add_argument('--out', type=Path, default=Path('out/crosscheck_reconstruction'))
+    parser.add_argument('--model-threshold-m', type=float, default=None,
+                        help='in the table, judge the models with this displacement limit (default: the '
+                             "protocol's 2 cm; the true mesh always keeps it)")
+    parser.add_argument('--report-only', action='store_true', help='write the table from the rows file only')
     return parser.parse_args(argv)
 
 
@@ -197,6 +221,8 @@ def main(argv=None) -> int:
     hands = [hand_spec(h).name for h in args.hands]
     sampler = GraspSampler(args.checkpoint)
     validator = PhysicsValidator(PhysicsParams(), workers=args.workers, cache_dir=args.cache_dir)
+    if args.report_only:
+        return _report(rows, args.out, rows_path, args.model_threshold_m)
     bar = tqdm(total=len(args.objects) * (1 + args.views) * len(hands) * len(args.models), unit='row')
     try:
         for name in args.objects:
@@ -222,15 +248,20 @@ def main(argv=None) -> int:
                 for hand in sorted({h for h, _ in todo}):
                     seed = args.seed * 1000 + zlib.crc32(f'{name}/{view}/{hand}'.encode()) % 1000
                     grasps = sampler.sample(points, hand, args.grasps, seed=seed, object_name=name).grasps
-                    truth_valid = validator.validate(grasps, truth)[0].extras['valid']
+                    on_truth = validator.validate(grasps, truth)[0].extras
+                    truth_valid = on_truth['valid']
                     for model in [m for h, m in todo if h == hand]:
                         target, build_s, chamfer, error = models[model]
-                        judged = (validator.validate(grasps, target)[0].extras['valid'] if target is not None
-                                  else np.zeros(len(grasps), bool))
-                        method = target.reconstruction if target else ''
+                        judged, displacement, penetration, method = np.zeros(len(grasps), bool), [], [], ''
+                        if target is not None:
+                            on_model = validator.validate(grasps, target)[0].extras
+                            judged, method = on_model['valid'], target.reconstruction
+                            displacement = _mm(on_model['displacement_m'].max(axis=1))
+                            penetration = _mm(on_model['penetration_m'])
                         row = Row(name, view, hand, model, method, len(points),
                                   truth_valid.astype(int).tolist(), judged.astype(int).tolist(), chamfer,
-                                  build_s, error)
+                                  build_s, error, _mm(on_truth['displacement_m'].max(axis=1)), displacement,
+                                  penetration)
                         with rows_path.open('a') as stream:
                             stream.write(json.dumps(asdict(row)) + '\n')
                         rows.append(row)
@@ -238,12 +269,17 @@ def main(argv=None) -> int:
     finally:
         bar.close()
         validator.close()
-    summary = summarize(rows)
+    return _report(rows, args.out, rows_path, args.model_threshold_m)
+
+
+def _report(rows: list, out: Path, rows_path: Path, threshold_m: float | None) -> int:
+    summary = summarize(rows, threshold_m)
     table = markdown_table(summary + pooled(summary))
-    (args.out / 'table.md').write_text(table + '\n')
-    plot(summary, args.out / 'crosscheck.png')
+    suffix = '' if threshold_m is None else f'_{threshold_m * 1000:g}mm'
+    (out / f'table{suffix}.md').write_text(table + '\n')
+    plot(summary, out / f'crosscheck{suffix}.png')
     print(table)
-    print(f'wrote {args.out / "table.md"}, {args.out / "crosscheck.png"}, {rows_path}')
+    print(f'wrote {out / f"table{suffix}.md"}, {out / f"crosscheck{suffix}.png"} from {rows_path}')
     return 0
 
 
