@@ -76,3 +76,16 @@ def test_more_grasps_than_the_cap_are_refused_before_any_work(cylinder_target):
         assert judge.pool.workers == 1
     finally:
         judge.close()
+
+
+def test_joints_beyond_a_turn_and_meshes_in_millimetres_are_refused(validator, cylinder, cylinder_target):
+    from dexgrasp_physics.validator import GraspInputError, ObjectInputError
+    dof = validator.hand_model('ezgripper').dof
+    for angle in (1000.0, 1e300):
+        grasps = GraspSet('ezgripper', np.eye(3)[None], np.zeros((1, 3)), np.full((1, dof), angle))
+        with pytest.raises(GraspInputError, match='rad; expected radians'):
+            validator.validate(grasps, cylinder_target)
+    millimetres = cylinder.copy()
+    millimetres.apply_scale(1000.0)
+    with pytest.raises(ObjectInputError, match=r'120 m across; .* \(vertices in millimetres\?'):
+        validator.prepare_object(mesh=millimetres)

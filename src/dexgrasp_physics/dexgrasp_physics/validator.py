@@ -18,6 +18,7 @@ import numpy as np
 import torch
 import trimesh
 
+from dexgrasp_hands.cloud_msgs import DEFAULT_CHECK
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import load_object
@@ -34,11 +35,17 @@ HAND_SURFACE_POINTS = 1024      # for refinement and penetration (HandModel's de
 
 
 NEAR_SURFACE_M = 0.01          # hand points farther out than this cannot be inside the object
+MAX_JOINT_RAD = 2 * np.pi       # no hand joint turns further: a larger angle is degrees or garbage
+OBJECT_LIMITS = DEFAULT_CHECK   # the object size limits every node shares
 MAX_GRASPS_PER_REQUEST = 1024  # = the selector's max_candidates and the sampler's MAX_GRASPS (minutes of CPU)
 
 
 class GraspInputError(ValueError):
     """Grasps that cannot be validated (wrong joint count, NaN, no grasps); the message says why."""
+
+
+class ObjectInputError(GraspInputError):
+    """An object mesh that cannot be one in metres (the limits of ``dexgrasp_hands.cloud_msgs``)."""
 
 
 @dataclass
@@ -108,6 +115,8 @@ class PhysicsValidator:
             raise ValueError('give an object mesh or a cloud to reconstruct one from')
         if mesh is None:
             cloud = check_cloud(cloud)
+        else:
+            _check_mesh_units(mesh)
         offset = frame_offset(mesh.vertices if mesh is not None else cloud)
         if offset.any():                        # everything below is built next to the origin
             if mesh is not None:
@@ -165,6 +174,20 @@ class PhysicsValidator:
         return _moved(result, origin), details
 
 
+def _check_mesh_units(mesh: trimesh.Trimesh) -> None:
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(vertices) == 0 or not np.isfinite(vertices).all():
+        raise ObjectInputError(f'mesh has {len(vertices)} vertices, some not finite; need a finite mesh')
+    extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
+    if extent > OBJECT_LIMITS.max_extent_m:
+        raise ObjectInputError(f'mesh is {extent:.3g} m across; expected an object at most '
+                               f'{OBJECT_LIMITS.max_extent_m:g} m across (vertices in millimetres? send '
+                               'metres)')
+    if extent < OBJECT_LIMITS.min_extent_m:
+        raise ObjectInputError(f'mesh is {extent * 1000:.3g} mm across; expected an object at least '
+                               f'{OBJECT_LIMITS.min_extent_m * 1000:g} mm across')
+
+
 def frame_offset(points: np.ndarray) -> np.ndarray:
     """Whole metres (3,) to subtract from an object's coordinates to bring it next to the origin.
 
@@ -203,6 +226,9 @@ def _initial_config(hand_model: HandModel, grasps: GraspSet) -> np.ndarray:
     if np.abs(grasps.translation).max() > 10.0:
         raise GraspInputError(f'a grasp lies {np.abs(grasps.translation).max():.1f} m from the object; '
                               'expected poses in the object frame within 10 m')
+    if np.abs(grasps.theta).max() > MAX_JOINT_RAD:
+        raise GraspInputError(f'a joint angle is {np.abs(grasps.theta).max():.3g} rad; expected radians '
+                              f'within {MAX_JOINT_RAD:.2f} of zero (degrees?)')
     rotation, translation, theta = (torch.as_tensor(v, dtype=hand_model.dtype)
                                     for v in (grasps.rotation, grasps.translation, grasps.theta))
     config = hand_model.config_from_pose(rotation, translation, theta)
