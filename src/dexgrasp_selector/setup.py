@@ -27,6 +27,7 @@ setup(
             'run_graph = dexgrasp_selector.graph:main',
             'dexgrasp_bag = dexgrasp_selector.bags:main',
             'benchmark_graph = dexgrasp_selector.graph_benchmark:main',
+            'benchmark_reliability = dexgrasp_selector.reliability:main',
         ],
     },
 )

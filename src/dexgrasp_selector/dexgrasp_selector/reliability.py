@@ -1,0 +1,590 @@
+"""benchmark_reliability: bad and extreme inputs, concurrency and a dead peer, against the four running nodes.
+
+Starts the four installed nodes (as ``run_graph`` does), then over real DDS:
+
+- the corpus: at least 40 bad or extreme requests for each service and for the action (malformed
+  PointCloud2 layouts, NaN/inf, too few / identical / collinear / planar points, millimetre and
+  sub-millimetre units, huge clouds, bad texts, hands, counts, grasps and meshes). Every case says what a
+  right answer is: a refusal (``success: false`` with a message), an acceptance, or either. A case is
+  *answered* when a response comes within ``--case-timeout``, a *hang* when none does, a *crash* when a node
+  process exits, and a *wrong answer* when the response contradicts the expectation (a bad input accepted, a
+  good one refused for its input, an empty message, or an "internal error");
+- concurrency: ``--concurrent`` plans at once; every one must be answered (a plan, or "busy");
+- a dead peer: the physics node is stopped (SIGINT, then in a second round SIGKILL) while a plan waits for
+  it; the time from the signal to the selector's answer;
+- memory: the peak resident memory (VmHWM) of every node with its worker processes.
+
+It prints one table; ``tests/reliability`` asserts the same figures.
+"""
+import argparse
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+CLOUD_CASES_MIN = 30
+
+
+@dataclass
+class Case:
+    """One request and what a right answer to it is: 'refuse', 'accept' or 'either'."""
+
+    service: str
+    name: str
+    request: object
+    expect: str = 'refuse'
+
+
+@dataclass
+class Outcome:
+    """What happened to one case."""
+
+    case: Case
+    answered: bool
+    success: bool = False
+    message: str = ''
+    seconds: float = 0.0
+    crashed: list = field(default_factory=list)
+
+    @property
+    def wrong(self) -> str:
+        """Return the reason this answer is wrong; empty when it is right or there was none."""
+        if not self.answered:
+            return ''
+        if not self.success and not self.message.strip():
+            return 'refused without a message'
+        if 'internal error' in self.message:
+            return 'internal error'
+        if self.case.expect == 'refuse' and self.success:
+            return 'accepted a bad input'
+        if self.case.expect == 'accept' and not self.success and _blames_input(self.message):
+            return 'refused a good input'
+        return ''
+
+
+@dataclass
+class _Refused:
+    message: str
+    success: bool = False
+
+
+def _blames_input(message: str) -> bool:
+    return message.startswith('request:') or 'cloud' in message.split(';')[0]
+
+
+# ---------------------------------------------------------------------------------------------- the corpus
+def _fields(*specs):
+    from sensor_msgs.msg import PointField
+    return [PointField(name=name, offset=offset, datatype=datatype, count=count)
+            for name, offset, datatype, count in specs]
+
+
+def bad_clouds(points: np.ndarray, frame: str = 'camera') -> list:
+    """Return (name, PointCloud2, expect) of malformed, degenerate and extreme clouds made from a good one."""
+    from sensor_msgs.msg import PointCloud2, PointField
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    F32, F64 = PointField.FLOAT32, PointField.FLOAT64
+    xyz = (('x', 0, F32, 1), ('y', 4, F32, 1), ('z', 8, F32, 1))
+    header = Header(frame_id=frame)
+    points = np.asarray(points, dtype=np.float32)
+    rng = np.random.default_rng(0)
+
+    def cloud(values=points, **changes):
+        msg = xyz_to_cloud(values, header)
+        for key, value in changes.items():
+            setattr(msg, key, value)
+        return msg
+
+    nan_one = points.copy()
+    nan_one[3] = np.nan
+    inf_one = points.copy()
+    inf_one[5, 1] = np.inf
+    organized = points[:len(points) // 8 * 8].copy()
+    organized[::5] = np.nan
+    big = np.concatenate([points + rng.normal(scale=0.001, size=points.shape).astype(np.float32)
+                          for _ in range(12)])
+    record = np.zeros(len(points), dtype=[('x', '>f8'), ('y', '>f8'), ('z', '>f8'), ('rgb', '>u4'),
+                                          ('pad', 'V4')])
+    record['x'], record['y'], record['z'] = points.T
+    big_endian = PointCloud2(header=header, height=1, width=len(points), point_step=32,
+                             row_step=32 * len(points), is_bigendian=True, is_dense=True,
+                             fields=_fields(('x', 0, F64, 1), ('y', 8, F64, 1), ('z', 16, F64, 1),
+                                            ('rgb', 24, PointField.UINT32, 1)),
+                             data=record.tobytes())
+    plane = np.c_[rng.uniform(-0.05, 0.05, (len(points), 2)), np.zeros(len(points))]
+    line = np.outer(np.linspace(0, 0.1, len(points)), [1.0, 0.5, 0.2])
+    cases = [
+        ('point_step 4 for 12 bytes of fields', cloud(point_step=4), 'refuse'),
+        ('height 2, row_step 24576, data for one row',
+         cloud(height=2, width=len(points) // 2, row_step=24576), 'refuse'),
+        ('x field with count 3', cloud(fields=_fields(('x', 0, F32, 3), *xyz[1:])), 'refuse'),
+        ('x field of INT16', cloud(fields=_fields(('x', 0, PointField.INT16, 1), *xyz[1:])), 'refuse'),
+        ('unknown datatype 42', cloud(fields=_fields(('x', 0, 42, 1), *xyz[1:])), 'refuse'),
+        ('y overlapping x', cloud(fields=_fields(xyz[0], ('y', 2, F32, 1), xyz[2])), 'refuse'),
+        ('duplicate x field', cloud(fields=_fields(*xyz, ('x', 0, F32, 1))), 'refuse'),
+        ('z past point_step', cloud(fields=_fields(*xyz[:2], ('z', 10, F32, 1))), 'refuse'),
+        ('field with count 0', cloud(fields=_fields(*xyz, ('i', 12, F32, 0))), 'refuse'),
+        ('row_step shorter than a row', cloud(row_step=12), 'refuse'),
+        ('row_step 0', cloud(row_step=0), 'refuse'),
+        ('point_step 0', cloud(point_step=0), 'refuse'),
+        ('data one byte short', cloud(data=bytes(cloud().data)[:-1]), 'refuse'),
+        ('data 12 bytes too long', cloud(data=bytes(cloud().data) + bytes(12)), 'refuse'),
+        ('no z field', cloud(fields=_fields(*xyz[:2])), 'refuse'),
+        ('no fields', cloud(fields=[]), 'refuse'),
+        ('height 0', cloud(height=0), 'refuse'),
+        ('3 points', cloud(points[:3]), 'refuse'),
+        ('all NaN, says dense', cloud(np.full_like(points, np.nan)), 'refuse'),
+        ('one NaN point, says dense', cloud(nan_one), 'refuse'),
+        ('one inf coordinate, says dense', cloud(inf_one), 'refuse'),
+        ('identical points', cloud(np.tile(points[:1], (len(points), 1))), 'refuse'),
+        ('collinear points', cloud(line), 'refuse'),
+        ('planar points', cloud(plane), 'refuse'),
+        ('millimetres', cloud(points * 1000), 'refuse'),
+        ('sub-millimetre object', cloud(points * 0.005), 'refuse'),
+        ('5 km from the origin', cloud(points + 5000), 'refuse'),
+        ('1e30 coordinates', cloud(points * 1e30), 'refuse'),
+        ('width 2^31 without data', cloud(width=2 ** 31 - 1, row_step=12 * (2 ** 31 - 1)), 'refuse'),
+        ('5e6 points announced, 12 bytes sent', cloud(points[:1], width=5_000_000, row_step=60_000_000),
+         'refuse'),
+        ('organized with NaN pixels, not dense', cloud(organized, height=8, width=len(organized) // 8,
+                                                       row_step=12 * (len(organized) // 8), is_dense=False),
+         'accept'),
+        ('big-endian float64 with padding', big_endian, 'accept'),
+        (f'{len(big)} points (downsampled)', cloud(big), 'accept'),
+    ]
+    return cases
+
+
+def _mesh(vertices, faces):
+    from geometry_msgs.msg import Point
+    from shape_msgs.msg import Mesh, MeshTriangle
+    return Mesh(vertices=[Point(x=float(x), y=float(y), z=float(z)) for x, y, z in vertices],
+                triangles=[MeshTriangle(vertex_indices=[int(i) for i in face]) for face in faces])
+
+
+def corpus(points: np.ndarray, grasps, namespace: str = '/dexgrasp') -> list:
+    """Return every Case for the four services and the action; ``grasps``: the sampler's for ``points``."""
+    from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp, SampleGrasps, SegmentAffordance, ValidateGrasps
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    import trimesh
+    header = Header(frame_id='camera')
+    good = xyz_to_cloud(points, header)
+    clouds = bad_clouds(points)
+    cases = []
+    for name, cloud, expect in clouds:
+        cases.append(Case('sample', name, SampleGrasps.Request(cloud=cloud, hand='allegro', num_grasps=4,
+                                                               seed=0), expect))
+        cases.append(Case('segment', name, SegmentAffordance.Request(cloud=cloud, text='pour'), expect))
+        cases.append(Case('validate', name, ValidateGrasps.Request(cloud=cloud, grasps=grasps), expect))
+        plan_expect = 'either' if expect == 'accept' else expect    # a plan may fail later for other reasons
+        cases.append(Case('plan', name, PlanFunctionalGrasp.Request(cloud=cloud, affordance='pour',
+                                                                    hand='allegro', num_candidates=8,
+                                                                    seed=0), plan_expect))
+        cases.append(Case('action', name, PlanAction.Goal(cloud=cloud, affordance='pour', hand='allegro',
+                                                          num_candidates=8, seed=0), plan_expect))
+    for name, hand, count in (('unknown hand', 'robotiq_2f', 4), ('hand by class number', '7', 4),
+                              ('10^5 grasps', 'allegro', 100000), ('hand with more words', 'allegro hand', 4),
+                              ('2^32-1 grasps', 'allegro', 2 ** 32 - 1)):
+        cases.append(Case('sample', name, SampleGrasps.Request(cloud=good, hand=hand, num_grasps=count)))
+    cases.append(Case('sample', 'seed 2^63-1', SampleGrasps.Request(cloud=good, hand='allegro', num_grasps=2,
+                                                                    seed=2 ** 63 - 1), 'accept'))
+    cases.append(Case('sample', 'seed -2^63', SampleGrasps.Request(cloud=good, hand='allegro', num_grasps=2,
+                                                                   seed=-2 ** 63), 'accept'))
+    texts = (('empty text', '', 'refuse'), ('blank text', ' \t\n', 'refuse'),
+             ('100 kB text', 'pour ' * 20000, 'either'), ('control characters', '\x01\x02\x7f', 'refuse'),
+             ('emoji', '\U0001F37A\U0001F37A', 'either'), ('nonsense word', 'xqzzvk', 'either'),
+             ('SQL', "'; DROP TABLE grasps; --", 'either'))
+    for name, text, expect in texts:
+        cases.append(Case('segment', name, SegmentAffordance.Request(cloud=good, text=text), expect))
+    cases += _grasp_cases(good, grasps, trimesh)
+    for name, fields, expect in (
+            ('empty affordance', {'affordance': ''}, 'refuse'),
+            ('blank affordance', {'affordance': '  '}, 'refuse'),
+            ('unknown hand', {'hand': 'robotiq_2f'}, 'refuse'),
+            ('10^5 candidates', {'num_candidates': 100000}, 'refuse'),
+            ('2^32-1 candidates', {'num_candidates': 2 ** 32 - 1}, 'refuse'),
+            ('mesh with a triangle past its vertices', {'mesh': _mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]],
+                                                                      [[0, 1, 7]])}, 'refuse'),
+            ('empty cloud, nothing on the topic', {'cloud': xyz_to_cloud(np.zeros((0, 3)), header)},
+             'refuse')):
+        request = dict({'cloud': good, 'affordance': 'pour', 'hand': 'allegro', 'num_candidates': 8,
+                        'seed': 0}, **fields)
+        cases.append(Case('plan', name, PlanFunctionalGrasp.Request(**request), expect))
+        cases.append(Case('action', name, PlanAction.Goal(**request), expect))
+    return cases
+
+
+def _grasp_cases(good_cloud, grasps, trimesh) -> list:
+    import copy
+    from dexgrasp_msgs.srv import ValidateGrasps
+    cases = []
+
+    def changed(name, change, expect='refuse', cloud=good_cloud, mesh=None):
+        array = copy.deepcopy(grasps)
+        change(array)
+        request = ValidateGrasps.Request(cloud=cloud, grasps=array)
+        if mesh is not None:
+            request.mesh = mesh
+        cases.append(Case('validate', name, request, expect))
+
+    def each(function):
+        return lambda array: [function(grasp) for grasp in array.grasps]
+
+    changed('no grasps', lambda a: a.grasps.clear())
+    changed('NaN position', each(lambda g: setattr(g.pose.pose.position, 'x', float('nan'))))
+    changed('position 1e6 m', each(lambda g: setattr(g.pose.pose.position, 'x', 1e6)))
+    changed('zero quaternion', each(lambda g: setattr(g.pose.pose.orientation, 'w', 0.0) or
+                                    setattr(g.pose.pose.orientation, 'x', 0.0) or
+                                    setattr(g.pose.pose.orientation, 'y', 0.0) or
+                                    setattr(g.pose.pose.orientation, 'z', 0.0)))
+    changed('1e300-rad joints', each(lambda g: setattr(g.posture, 'position', [1e300] * len(g.posture.name))))
+    changed('inf joints', each(lambda g: setattr(g.posture, 'position',
+                                                 [float('inf')] * len(g.posture.name))))
+    changed('one joint missing', each(lambda g: (setattr(g.posture, 'name', list(g.posture.name)[:-1]),
+                                                 setattr(g.posture, 'position',
+                                                         list(g.posture.position)[:-1]))))
+    changed('unknown joint names', each(lambda g: setattr(g.posture, 'name', [f'j{i}' for i in
+                                                                              range(len(g.posture.name))])))
+    changed('unknown hand', each(lambda g: setattr(g, 'hand_name', 'robotiq_2f')))
+    changed('mixed hands', lambda a: setattr(a.grasps[0], 'hand_name', 'barrett'))
+    changed('2000 grasps', lambda a: a.grasps.extend(copy.deepcopy(a.grasps[0]) for _ in range(2000)))
+    changed('cloud in another frame', lambda a: setattr(a.header, 'frame_id', 'elsewhere'))
+    changed('mesh triangle past its vertices', lambda a: None,
+            mesh=_mesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 9]]))
+    changed('degenerate mesh (all triangles flat)', lambda a: None,
+            mesh=_mesh([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0]], [[0, 1, 2]] * 10))
+    changed('open mesh (one triangle)', lambda a: None,
+            mesh=_mesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]]))
+    box = trimesh.creation.box([0.08, 0.08, 0.1])
+    changed('mesh in millimetres', lambda a: None, mesh=_mesh(box.vertices * 1000, box.faces))
+    changed('no cloud, no mesh', lambda a: None, cloud=type(good_cloud)())
+    return cases
+
+
+# ---------------------------------------------------------------------------------------------- running it
+class Runner:
+    """One rclpy node that calls the graph's services and action and watches its processes."""
+
+    def __init__(self, graph, namespace: str = '/dexgrasp'):
+        """Create the clients (100-deep queues: a burst of answers must not be dropped on our side)."""
+        import rclpy
+        from rclpy.action import ActionClient
+        from rclpy.qos import QoSProfile
+        from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
+        from dexgrasp_msgs.srv import PlanFunctionalGrasp, SampleGrasps, SegmentAffordance, ValidateGrasps
+        self.rclpy, self.graph = rclpy, graph
+        rclpy.init()
+        self.node = rclpy.create_node('dexgrasp_reliability')
+        deep = QoSProfile(depth=100)
+        ns = namespace.rstrip('/')
+        self.clients = {
+            'sample': self.node.create_client(SampleGrasps, f'{ns}/sample_grasps', qos_profile=deep),
+            'validate': self.node.create_client(ValidateGrasps, f'{ns}/validate_grasps', qos_profile=deep),
+            'segment': self.node.create_client(SegmentAffordance, f'{ns}/segment_affordance',
+                                               qos_profile=deep),
+            'plan': self.node.create_client(PlanFunctionalGrasp, f'{ns}/plan_functional_grasp',
+                                            qos_profile=deep)}
+        self.action = ActionClient(self.node, PlanAction, f'{ns}/plan_functional_grasp',
+                                   goal_service_qos_profile=deep, result_service_qos_profile=deep)
+
+    def close(self) -> None:
+        """Destroy the node and shut rclpy down."""
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+    def spin_until(self, done, timeout_s: float) -> bool:
+        """Spin until ``done()`` or the timeout; return ``done()``."""
+        deadline = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.02)
+        return done()
+
+    def send(self, case: Case):
+        """Start a case; return a callable giving (answered, response) once it is done."""
+        if case.service == 'action':
+            goal = self.action.send_goal_async(case.request)
+            state = {}
+
+            def result():
+                if 'result' in state:
+                    return state['result'].done()
+                if goal.done():
+                    handle = goal.result()
+                    if not handle.accepted:
+                        return True
+                    state['result'] = handle.get_result_async()
+                return False
+
+            def response():
+                if 'result' in state:
+                    return state['result'].result().result
+                return _Refused(f'goal rejected: {goal.result()}')
+            return result, response
+        future = self.clients[case.service].call_async(case.request)
+        return future.done, future.result
+
+    def run(self, case: Case, timeout_s: float) -> Outcome:
+        """Run one case to its answer, a hang or a crash."""
+        started = time.monotonic()
+        done, result = self.send(case)
+        answered = self.spin_until(lambda: done() or bool(self.graph.dead()), timeout_s) and done()
+        seconds = time.monotonic() - started
+        response = result() if answered else None
+        if response is None:
+            return Outcome(case, False, seconds=seconds, crashed=self.graph.dead())
+        return Outcome(case, True, bool(response.success), response.message, seconds, self.graph.dead())
+
+    def wait_for_servers(self, timeout_s: float) -> None:
+        """Block until every client and the action have a server."""
+        ready = lambda: (all(c.service_is_ready() for c in self.clients.values())  # noqa: E731
+                         and self.action.server_is_ready())
+        if not self.spin_until(ready, timeout_s):
+            raise TimeoutError(f'servers not up after {timeout_s:.0f} s (dead: {self.graph.dead()})')
+
+
+def sample_good_grasps(runner: Runner, points: np.ndarray, hand: str = 'allegro', count: int = 4):
+    """Return a GraspArray the running sampler makes for ``points`` (the validate cases start from it)."""
+    from dexgrasp_msgs.srv import SampleGrasps
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    outcome = runner.run(Case('sample', 'good', SampleGrasps.Request(
+        cloud=xyz_to_cloud(points, Header(frame_id='camera')), hand=hand, num_grasps=count, seed=0),
+        'accept'), 120.0)
+    if not (outcome.answered and outcome.success):
+        raise RuntimeError(f'the sampler does not answer a good request: {outcome.message}')
+    done, result = runner.send(Case('sample', 'good', SampleGrasps.Request(
+        cloud=xyz_to_cloud(points, Header(frame_id='camera')), hand=hand, num_grasps=count, seed=0)))
+    runner.spin_until(done, 120.0)
+    return result().grasps
+
+
+def run_corpus(runner: Runner, cases: list, timeout_s: float) -> list:
+    """Run the cases one after the other; stop a service's cases once one of its nodes died."""
+    outcomes = []
+    for case in cases:
+        if runner.graph.dead():
+            outcomes.append(Outcome(case, False, crashed=runner.graph.dead()))
+            continue
+        outcomes.append(runner.run(case, timeout_s))
+    return outcomes
+
+
+def concurrent_plans(runner: Runner, points: np.ndarray, count: int, timeout_s: float) -> dict:
+    """Send ``count`` plans at once; return how many were answered, planned, refused busy, and the slowest."""
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    started = time.monotonic()
+    futures = [runner.clients['plan'].call_async(PlanFunctionalGrasp.Request(
+        cloud=xyz_to_cloud(points, Header(frame_id=f'frame_{i}')), affordance='pour', hand='allegro',
+        num_candidates=8, seed=i)) for i in range(count)]
+    done_at = {}
+
+    def all_done():
+        for i, future in enumerate(futures):
+            if future.done() and i not in done_at:
+                done_at[i] = time.monotonic() - started
+        return len(done_at) == count
+    runner.spin_until(all_done, timeout_s)
+    responses = [f.result() for f in futures if f.done()]
+    busy = sum(r.message.startswith('busy:') for r in responses)
+    mixed = sum(r.success and r.best_grasp.pose.header.frame_id != f'frame_{i}'
+                for i, r in enumerate(f.result() for f in futures) if r is not None)
+    return {'sent': count, 'answered': len(responses), 'busy': busy, 'planned': len(responses) - busy,
+            'succeeded': sum(r.success for r in responses), 'mixed': mixed,
+            'slowest_s': max(done_at.values(), default=float('nan')),
+            'busy_slowest_s': max((done_at[i] for i, f in enumerate(futures)
+                                   if f.done() and f.result().message.startswith('busy:')), default=0.0),
+            'messages': sorted({r.message.split(';')[0][:80] for r in responses})}
+
+
+def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 60.0) -> dict:
+    """Stop the physics node with ``sig`` while a plan waits for it; seconds from the signal to the answer."""
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(points, Header(frame_id='camera')),
+                                          affordance='pour', hand='shadowhand', num_candidates=512, seed=1)
+    future = runner.clients['plan'].call_async(request)
+    physics = runner.graph.process('physics_node')
+    # Sampling 512 ShadowHand grasps takes a while; validating them takes minutes: wait for validation.
+    runner.spin_until(lambda: future.done(), 2.0)
+    runner.spin_until(lambda: future.done() or _cpu_busy(physics.pid), 60.0)
+    runner.spin_until(lambda: future.done(), 1.0)
+    if future.done():
+        return {'signal': signal.Signals(sig).name, 'seconds': float('nan'),
+                'message': f'answered before the kill: {future.result().message}'}
+    os.killpg(physics.pid, sig)
+    killed = time.monotonic()
+    answered = runner.spin_until(future.done, timeout_s)
+    seconds = time.monotonic() - killed
+    return {'signal': signal.Signals(sig).name, 'seconds': seconds if answered else float('inf'),
+            'message': future.result().message if answered else f'no answer in {timeout_s:.0f} s'}
+
+
+def _cpu_busy(pid: int) -> bool:
+    """Whether a process (or one of its children) is burning CPU right now (validating)."""
+    def ticks():
+        total = 0
+        for process_id in [pid] + _children(pid):
+            try:
+                fields = Path(f'/proc/{process_id}/stat').read_text().rsplit(')', 1)[1].split()
+                total += int(fields[11]) + int(fields[12])
+            except (FileNotFoundError, IndexError, ValueError):
+                continue
+        return total
+    first = ticks()
+    time.sleep(0.3)
+    return ticks() - first >= 15          # >= half a core over 0.3 s (100 ticks/s)
+
+
+def _children(pid: int) -> list:
+    try:
+        out = subprocess.run(['ps', '-o', 'pid=', '--ppid', str(pid)], capture_output=True, text=True).stdout
+    except OSError:
+        return []
+    kids = [int(p) for p in out.split()]
+    return kids + [g for k in kids for g in _children(k)]
+
+
+def peak_memory_mb(pid: int) -> float:
+    """Peak resident memory (VmHWM) of a process and its children, MB."""
+    total = 0.0
+    for process_id in [pid] + _children(pid):
+        try:
+            for line in Path(f'/proc/{process_id}/status').read_text().splitlines():
+                if line.startswith('VmHWM:'):
+                    total += float(line.split()[1]) / 1024
+        except FileNotFoundError:
+            continue
+    return total
+
+
+def summarize(outcomes: list) -> dict:
+    """Per service: tried / answered / crashes / hangs / wrong answers."""
+    table = {}
+    for outcome in outcomes:
+        row = table.setdefault(outcome.case.service, {'tried': 0, 'answered': 0, 'crashes': 0, 'hangs': 0,
+                                                      'wrong': 0, 'slowest_s': 0.0, 'wrong_cases': []})
+        row['tried'] += 1
+        row['answered'] += outcome.answered
+        row['crashes'] += bool(outcome.crashed) and not outcome.answered
+        row['hangs'] += not outcome.answered and not outcome.crashed
+        if outcome.wrong:
+            row['wrong'] += 1
+            row['wrong_cases'].append(f'{outcome.case.name}: {outcome.wrong}: {outcome.message[:100]}')
+        row['slowest_s'] = max(row['slowest_s'], outcome.seconds)
+    return table
+
+
+class RunningGraph:
+    """The four nodes of ``graph.Graph`` with access to each process and its log."""
+
+    def __init__(self, log_dir: Path, physics_workers: int = 1):
+        """Start them (physics with ``physics_workers`` simulation processes)."""
+        from .graph import Graph
+        self.log_dir = log_dir
+        self._graph = Graph.start(log_dir, {'physics_node': ['-p', f'workers:={physics_workers}']})
+
+    def dead(self) -> list:
+        """Names of nodes that exited."""
+        return self._graph.dead()
+
+    def process(self, name: str):
+        """Return the Popen of one node."""
+        return next(process for node, process, _ in self._graph.processes if node == name)
+
+    def log_path(self, name: str) -> Path:
+        """Return the log file of one node."""
+        return self.log_dir / f'{name}.log'
+
+    def memory_mb(self) -> dict:
+        """Peak resident memory of every node with its workers, MB."""
+        return {name: peak_memory_mb(process.pid) for name, process, _ in self._graph.processes
+                if process.poll() is None}
+
+    def stop(self) -> None:
+        """Stop every node."""
+        self._graph.stop()
+
+
+def format_table(table: dict, concurrency: dict, peers: list, memory: dict) -> str:
+    """Return the benchmark's printout (markdown)."""
+    lines = ['| target | cases tried | answered | crashes | hangs | wrong answers | slowest answer (s) |',
+             '|---|---|---|---|---|---|---|']
+    for service in ('sample', 'segment', 'validate', 'plan', 'action'):
+        if service in table:
+            row = table[service]
+            lines.append(f'| {service} | {row["tried"]} | {row["answered"]} | {row["crashes"]} '
+                         f'| {row["hangs"]} | {row["wrong"]} | {row["slowest_s"]:.2f} |')
+    total = {key: sum(row[key] for row in table.values())
+             for key in ('tried', 'answered', 'crashes', 'hangs', 'wrong')}
+    lines.append(f'| **all** | {total["tried"]} | {total["answered"]} | {total["crashes"]} '
+                 f'| {total["hangs"]} | {total["wrong"]} | |')
+    for row in table.values():
+        lines += [f'  wrong: {text}' for text in row['wrong_cases']]
+    if concurrency:
+        c = concurrency
+        lines += ['', f'concurrency: {c["answered"]}/{c["sent"]} concurrent plans answered ({c["planned"]} '
+                      f'planned, {c["succeeded"]} succeeded, {c["busy"]} refused busy within '
+                      f'{c["busy_slowest_s"]:.2f} s; all answered within {c["slowest_s"]:.1f} s; '
+                      f'{c["mixed"]} mixed up)']
+        lines += [f'  answer: {message}' for message in concurrency['messages']]
+    for peer in peers:
+        lines.append(f'dead peer ({peer["signal"]} to physics_node mid-validation): answered after '
+                     f'{peer["seconds"]:.2f} s: {peer["message"][:120]}')
+    if memory:
+        lines += ['', 'peak memory (VmHWM, node + workers): '
+                  + ', '.join(f'{name} {mb:.0f} MB' for name, mb in memory.items())]
+    return '\n'.join(lines)
+
+
+def parse_args(argv=None):
+    """Command line."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--log-dir', type=Path, default=Path('out/reliability_logs'))
+    parser.add_argument('--case-timeout', type=float, default=60.0, help='seconds before a case is a hang')
+    parser.add_argument('--concurrent', type=int, default=32)
+    parser.add_argument('--services', default='sample,segment,validate,plan,action')
+    parser.add_argument('--no-dead-peer', action='store_true')
+    parser.add_argument('--startup-timeout', type=float, default=300.0)
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    """Run the benchmark and print its table."""
+    from .graph import example_cloud_path
+    args = parse_args(argv)
+    points = np.load(example_cloud_path())['points']
+    graph = RunningGraph(args.log_dir)
+    runner = None
+    try:
+        runner = Runner(graph)
+        runner.wait_for_servers(args.startup_timeout)
+        grasps = sample_good_grasps(runner, points)
+        services = set(args.services.split(','))
+        cases = [case for case in corpus(points, grasps) if case.service in services]
+        started = time.monotonic()
+        outcomes = run_corpus(runner, cases, args.case_timeout)
+        print(f'corpus: {len(cases)} cases in {time.monotonic() - started:.0f} s', flush=True)
+        concurrency = concurrent_plans(runner, points, args.concurrent, 600.0) if args.concurrent else {}
+        memory = graph.memory_mb()
+        peers = [] if args.no_dead_peer else [dead_peer(runner, points, signal.SIGINT)]
+        print(format_table(summarize(outcomes), concurrency, peers, memory))
+    finally:
+        if runner is not None:
+            runner.close()
+        graph.stop()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

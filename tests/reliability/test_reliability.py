@@ -1,0 +1,81 @@
+"""Reliability over real DDS, the four installed nodes as processes.
+
+The corpus of bad and extreme inputs for every service and the action, 32 concurrent plans, and a peer
+stopped while a plan waits for it.
+
+The same code is ``benchmark_reliability`` (dexgrasp_selector.reliability), which prints these figures.
+"""
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from dexgrasp_selector.graph import example_cloud_path
+from dexgrasp_selector import reliability
+
+DOMAIN_ID = '77'
+MIN_CASES = 40
+
+
+@pytest.fixture(scope='module')
+def runner(tmp_path_factory):
+    previous = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
+    graph = reliability.RunningGraph(tmp_path_factory.mktemp('reliability_logs'))
+    runner = None
+    try:
+        runner = reliability.Runner(graph)
+        runner.wait_for_servers(300.0)
+        yield runner
+    finally:
+        if runner is not None:
+            runner.close()
+        graph.stop()
+        if previous is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = previous
+
+
+@pytest.fixture(scope='module')
+def points():
+    return np.load(example_cloud_path())['points']
+
+
+def test_the_corpus_is_answered_without_crash_hang_or_wrong_answer(runner, points):
+    grasps = reliability.sample_good_grasps(runner, points)
+    cases = reliability.corpus(points, grasps)
+    outcomes = reliability.run_corpus(runner, cases, timeout_s=60.0)
+    table = reliability.summarize(outcomes)
+    print(reliability.format_table(table, {}, [], {}))
+    assert set(table) == {'sample', 'segment', 'validate', 'plan', 'action'}
+    for service, row in table.items():
+        assert row['tried'] >= MIN_CASES, (service, row['tried'])
+        assert row['answered'] == row['tried'], (service, row)
+        assert row['crashes'] == 0 and row['hangs'] == 0, (service, row)
+        assert row['wrong'] == 0, (service, row['wrong_cases'])
+    assert not runner.graph.dead()
+    by_name = {(o.case.service, o.case.name): o for o in outcomes}
+    # The three clouds that used to kill sampler_node are refused by name.
+    assert 'point_step is 4 bytes' in by_name['sample', 'point_step 4 for 12 bytes of fields'].message
+    assert "field 'x' has count 3" in by_name['sample', 'x field with count 3'].message
+    assert 'millimetres?' in by_name['segment', 'millimetres'].message
+    assert 'planar' in by_name['plan', 'planar points'].message
+
+
+def test_32_concurrent_plans_are_all_answered_unmixed(runner, points):
+    result = reliability.concurrent_plans(runner, points, 32, timeout_s=600.0)
+    print(result)
+    assert result['answered'] == 32
+    assert result['mixed'] == 0
+    assert result['planned'] >= 1 and result['planned'] + result['busy'] == 32
+    assert result['succeeded'] == result['planned'], result['messages']
+    assert result['busy_slowest_s'] < 5.0
+
+
+def test_a_peer_stopped_mid_validation_fails_the_stage_within_2_s(runner, points):
+    result = reliability.dead_peer(runner, points, signal.SIGINT)      # leaves physics down: the last test
+    print(result)
+    assert result['message'].startswith('validate:') and 'went away' in result['message'], result
+    assert result['seconds'] < 2.0, result
