@@ -71,3 +71,13 @@ def test_a_stricter_limit_on_the_model_only_removes_passes():
     assert (loose['model_valid'], loose['false_passes']) == (3, 1)
     assert (strict['model_valid'], strict['false_passes'], strict['recall']) == (1, 0, 0.5)
     assert summarize([row], threshold_m=0.02)[0]['model_valid'] == 3
+
+
+def test_noise_floor_moves_every_grasp_by_one_millimetre():
+    from dexgrasp_hands.grasp_set import GraspSet
+    from dexgrasp_physics.crosscheck_reconstruction import shifted
+    grasps = GraspSet('allegro', np.repeat(np.eye(3)[None], 5, axis=0), np.zeros((5, 3)), np.zeros((5, 16)))
+    moved = shifted(grasps, 0.001, seed=3)
+    assert np.allclose(np.linalg.norm(moved.translation - grasps.translation, axis=1), 0.001)
+    assert np.array_equal(moved.theta, grasps.theta) and np.allclose(grasps.translation, 0.0)
+    assert np.allclose(shifted(grasps, 0.001, seed=3).translation, moved.translation)

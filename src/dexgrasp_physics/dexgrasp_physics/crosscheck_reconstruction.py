@@ -13,6 +13,8 @@ on the mesh, over all judged valid on the model), recall (valid on both over val
 distance of the model's surface to the mesh, seconds from cloud to prepared object (collision model,
 surface samples for the refinement, CoACD where the model needs it) per cloud.
 
+The ``mesh-1mm`` row is the noise floor: the true mesh, each grasp moved by 1 mm in a random direction.
+
 Rows go to ``<out>/rows.jsonl`` as they are made; a rerun with the same ``--out`` skips the rows it has
 (resumable). ``<out>/table.md`` and ``<out>/crosscheck.png`` are written from all rows at the end.
 """
@@ -29,16 +31,29 @@ from dexgrasp_hands.camera import DepthNoise, look_at, orbit_eye, PinholeIntrins
 from dexgrasp_hands.hand_specs import hand_spec
 from dexgrasp_hands.objects import load_object, sample_object_cloud
 
-from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
+from .cloud_models import COLLISION_MODELS
 from .params import PhysicsParams
 from .reconstruction import chamfer_mm, ReconstructionError
 from .validator import PhysicsValidator
 
-# Four of the MultiDex test objects and four meshes the sampler never saw in training (not in the split).
-DEFAULT_OBJECTS = ('contactdb+rubber_duck', 'contactdb+water_bottle', 'ycb+pear', 'contactdb+camera',
-                   'contactdb+mug', 'contactdb+cup', 'ycb+mug', 'ycb+windex_bottle')
+# Four of the MultiDex test objects and four meshes the sampler never saw (not in the split), in the order
+# of the README's two runs (the first four, then all eight: the rows file resumes).
+DEFAULT_OBJECTS = ('contactdb+water_bottle', 'ycb+pear', 'contactdb+mug', 'ycb+mug',
+                   'contactdb+rubber_duck', 'contactdb+camera', 'contactdb+cup', 'ycb+windex_bottle')
 VIEW_DISTANCE_M, VIEW_ELEVATION_DEG, VIEW_FIRST_AZIMUTH_DEG = 0.5, 30.0, 30.0
 INTRINSICS = PinholeIntrinsics.from_fov(160, 120, 60.0)
+# The noise floor: the true mesh itself, with every grasp moved 1 mm in a random direction. No model of a
+# cloud is better than a millimetre, so no model can agree with the mesh better than this does.
+MESH_SHIFTED, SHIFT_M = 'mesh-1mm', 0.001
+
+
+def shifted(grasps, distance_m: float, seed: int):
+    """Return a copy of ``grasps`` with each hand moved by ``distance_m`` in a random direction (seeded)."""
+    direction = np.random.default_rng(seed).normal(size=(len(grasps), 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    moved = grasps.subset(np.arange(len(grasps)))
+    moved.translation = moved.translation + distance_m * direction
+    return moved
 
 
 @dataclass
@@ -196,7 +211,9 @@ def _arguments(argv):
     parser.add_argument('--grasps', type=int, default=16, help='sampled grasps per (object, cloud, hand)')
     parser.add_argument('--views', type=int, default=2, help='single depth views per object')
     parser.add_argument('--points', type=int, default=2048, help='points of the full cloud')
-    parser.add_argument('--models', nargs='+', default=[DEFAULT_COLLISION_MODEL], choices=COLLISION_MODELS)
+    parser.add_argument('--models', nargs='+', default=list(COLLISION_MODELS) + [MESH_SHIFTED],
+                        choices=COLLISION_MODELS + (MESH_SHIFTED,),
+                        help=f'{MESH_SHIFTED}: the true mesh, every grasp moved by 1 mm (the noise floor)')
     parser.add_argument('--workers', type=int, default=1)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--checkpoint', default=None, help='sampler checkpoint (default: the shipped one)')
@@ -236,7 +253,7 @@ def main(argv=None) -> int:
                 if truth is None:
                     truth = validator.prepare_object(mesh=truth_mesh)
                 models = {}
-                for model in sorted({m for _, m in todo}):
+                for model in sorted({m for _, m in todo} - {MESH_SHIFTED}):
                     started = time.perf_counter()
                     try:
                         target = validator.prepare_object(cloud=points, viewpoint=viewpoint,
@@ -245,6 +262,7 @@ def main(argv=None) -> int:
                                          chamfer_mm(target.mesh, truth_mesh), '')
                     except (ReconstructionError, ValueError) as error:
                         models[model] = (None, time.perf_counter() - started, float('nan'), str(error))
+                models[MESH_SHIFTED] = (truth, 0.0, 0.0, '')
                 for hand in sorted({h for h, _ in todo}):
                     seed = args.seed * 1000 + zlib.crc32(f'{name}/{view}/{hand}'.encode()) % 1000
                     grasps = sampler.sample(points, hand, args.grasps, seed=seed, object_name=name).grasps
@@ -254,8 +272,10 @@ def main(argv=None) -> int:
                         target, build_s, chamfer, error = models[model]
                         judged, displacement, penetration, method = np.zeros(len(grasps), bool), [], [], ''
                         if target is not None:
-                            on_model = validator.validate(grasps, target)[0].extras
-                            judged, method = on_model['valid'], target.reconstruction
+                            moved = shifted(grasps, SHIFT_M, seed) if model == MESH_SHIFTED else grasps
+                            on_model = validator.validate(moved, target)[0].extras
+                            judged = on_model['valid']
+                            method = target.reconstruction or f'true mesh, grasps moved {SHIFT_M * 1000:g} mm'
                             displacement = _mm(on_model['displacement_m'].max(axis=1))
                             penetration = _mm(on_model['penetration_m'])
                         row = Row(name, view, hand, model, method, len(points),
