@@ -33,6 +33,16 @@ def default_checkpoint() -> Path:
                         Path(__file__).resolve().parents[1])
 
 
+def torch_seed(seed: int) -> int:
+    """Return the 32 bits torch's CPU generator keeps of a 64-bit ``seed``, the high half folded in.
+
+    ``manual_seed`` drops bits above 32, so seeds that differ only there gave the same grasps; folding keeps
+    every seed below 2^32 as it was.
+    """
+    seed = int(seed)
+    return (seed ^ (seed >> 32)) & 0xFFFFFFFF
+
+
 def prepare_cloud(points: np.ndarray, n_points: int):
     """Return (FPS-downsampled cloud (n_points, 3) centred, centre (3,)) of points (N, 3) in any frame."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -91,7 +101,7 @@ class GraspSampler:
         name = self.check_request(hand, num_grasps, sampler, steps)
         cloud, centre = prepare_cloud(points, cloud_size or self.config.model.object_points)
         generator = torch.Generator()
-        generator.manual_seed(int(seed) if seed is not None and seed >= 0 else int(torch.seed() % 2 ** 62))
+        generator.manual_seed(torch_seed(seed) if seed is not None and seed >= 0 else torch.seed() % 2 ** 32)
         out = self.policy.predict({'object_points': cloud, 'hand': name, 'num_grasps': int(num_grasps),
                                    'sampler': sampler, 'steps': int(steps), 'generator': generator})
         rotation = out['rotation'].double().cpu().numpy()
