@@ -406,6 +406,44 @@ def concurrent_plans(runner: Runner, points: np.ndarray, count: int, timeout_s: 
             'messages': sorted({r.message.split(';')[0][:80] for r in responses})}
 
 
+def steady_load(runner: Runner, points: np.ndarray, period_s: float, duration_s: float,
+                grace_s: float = 120.0) -> dict:
+    """One plan every ``period_s`` for ``duration_s``; latency percentiles per minute, refusals, silences."""
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    sent, started = [], time.monotonic()
+    while time.monotonic() - started < duration_s:
+        if len(sent) * period_s <= time.monotonic() - started:
+            request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(points, Header(frame_id='camera')),
+                                                  affordance='pour', hand='allegro', num_candidates=8,
+                                                  seed=len(sent))
+            sent.append((time.monotonic(), runner.clients['plan'].call_async(request), {}))
+        runner.rclpy.spin_once(runner.node, timeout_sec=0.01)
+        for at, future, done in sent:
+            if future.done() and not done:
+                done['latency_s'] = time.monotonic() - at
+    deadline = time.monotonic() + grace_s
+
+    def finished():
+        for at, future, done in sent:
+            if future.done() and not done:
+                done['latency_s'] = time.monotonic() - at
+        return all(future.done() for _, future, _ in sent)
+    runner.spin_until(lambda: finished() or time.monotonic() > deadline, grace_s + 1.0)
+    planned = [(at - started, done['latency_s']) for at, future, done in sent
+               if future.done() and not future.result().message.startswith('busy:')]
+    latencies = np.array([latency for _, latency in planned])
+    halves = [np.array([latency for at, latency in planned if (at < duration_s / 2) == first])
+              for first in (True, False)]
+    p95 = lambda values: float(np.percentile(values, 95)) if len(values) else float('nan')  # noqa: E731
+    return {'sent': len(sent), 'answered': sum(f.done() for _, f, _ in sent),
+            'busy': sum(f.done() and f.result().message.startswith('busy:') for _, f, _ in sent),
+            'succeeded': sum(f.done() and f.result().success for _, f, _ in sent),
+            'p50_s': float(np.median(latencies)) if len(latencies) else float('nan'), 'p95_s': p95(latencies),
+            'p95_first_half_s': p95(halves[0]), 'p95_second_half_s': p95(halves[1]), 'period_s': period_s}
+
+
 def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 60.0) -> dict:
     """Stop the physics node with ``sig`` while a plan waits for it; seconds from the signal to the answer."""
     from dexgrasp_msgs.srv import PlanFunctionalGrasp
@@ -422,12 +460,27 @@ def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 6
     if future.done():
         return {'signal': signal.Signals(sig).name, 'seconds': float('nan'),
                 'message': f'answered before the kill: {future.result().message}'}
-    os.killpg(physics.pid, sig)
+    workers = _children(physics.pid)
+    os.kill(physics.pid, sig)                 # the node only, as a crash would: its workers must follow it
     killed = time.monotonic()
     answered = runner.spin_until(future.done, timeout_s)
     seconds = time.monotonic() - killed
+    runner.spin_until(lambda: not any(_alive(pid) for pid in workers), 5.0)
+    try:
+        physics.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        pass
     return {'signal': signal.Signals(sig).name, 'seconds': seconds if answered else float('inf'),
-            'message': future.result().message if answered else f'no answer in {timeout_s:.0f} s'}
+            'message': future.result().message if answered else f'no answer in {timeout_s:.0f} s',
+            'workers': len(workers), 'workers_left_after_5_s': sum(_alive(pid) for pid in workers)}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state != 'Z'
 
 
 def _cpu_busy(pid: int) -> bool:
@@ -492,7 +545,19 @@ class RunningGraph:
         """Start them (physics with ``physics_workers`` simulation processes)."""
         from .graph import Graph
         self.log_dir = log_dir
-        self._graph = Graph.start(log_dir, {'physics_node': ['-p', f'workers:={physics_workers}']})
+        self._extra = {'physics_node': ['-p', f'workers:={physics_workers}']}
+        self._graph = Graph.start(log_dir, self._extra)
+
+    def restart(self, name: str) -> None:
+        """Start node ``name`` again (after it was stopped or killed), its log in ``<name>_restarted.log``."""
+        from .graph import NAMESPACE, NODES, node_executable
+        package = dict((executable, package) for package, executable in NODES)[name]
+        arguments = [str(node_executable(package, name)), '--ros-args', '-r', f'__ns:={NAMESPACE}']
+        arguments += self._extra.get(name, [])
+        log = open(self.log_dir / f'{name}_restarted.log', 'w')
+        process = subprocess.Popen(arguments, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self._graph.processes = [(node, process, log) if node == name else (node, old, old_log)
+                                 for node, old, old_log in self._graph.processes]
 
     def dead(self) -> list:
         """Names of nodes that exited."""
@@ -516,7 +581,7 @@ class RunningGraph:
         self._graph.stop()
 
 
-def format_table(table: dict, concurrency: dict, peers: list, memory: dict) -> str:
+def format_table(table: dict, concurrency: dict, peers: list, memory: dict, load: dict | None = None) -> str:
     """Return the benchmark's printout (markdown)."""
     lines = ['| target | cases tried | answered | crashes | hangs | wrong answers | slowest answer (s) |',
              '|---|---|---|---|---|---|---|']
@@ -538,9 +603,16 @@ def format_table(table: dict, concurrency: dict, peers: list, memory: dict) -> s
                       f'{c["busy_slowest_s"]:.2f} s; all answered within {c["slowest_s"]:.1f} s; '
                       f'{c["mixed"]} mixed up)']
         lines += [f'  answer: {message}' for message in concurrency['messages']]
+    if load:
+        w = load
+        lines.append(f'steady load: {w["sent"]} plans, one every {w["period_s"]:g} s: {w["answered"]} '
+                     f'answered ({w["succeeded"]} succeeded, {w["busy"]} busy), p50 {w["p50_s"]:.1f} s, p95 '
+                     f'{w["p95_s"]:.1f} s (first half {w["p95_first_half_s"]:.1f} s, second half '
+                     f'{w["p95_second_half_s"]:.1f} s)')
     for peer in peers:
         lines.append(f'dead peer ({peer["signal"]} to physics_node mid-validation): answered after '
-                     f'{peer["seconds"]:.2f} s: {peer["message"][:120]}')
+                     f'{peer["seconds"]:.2f} s: {peer["message"][:120]}; its workers left running: '
+                     f'{peer.get("workers_left_after_5_s", "?")} of {peer.get("workers", "?")}')
     if memory:
         lines += ['', 'peak memory (VmHWM, node + workers): '
                   + ', '.join(f'{name} {mb:.0f} MB' for name, mb in memory.items())]
@@ -555,6 +627,10 @@ def parse_args(argv=None):
     parser.add_argument('--concurrent', type=int, default=32)
     parser.add_argument('--services', default='sample,segment,validate,plan,action')
     parser.add_argument('--no-dead-peer', action='store_true')
+    parser.add_argument('--load-period', type=float, default=1.0, help='seconds between steady-load plans')
+    parser.add_argument('--load-duration', type=float, default=120.0, help='seconds of steady load; 0: none')
+    parser.add_argument('--kill-timeout', type=float, default=150.0,
+                        help='seconds to wait for the answer after SIGKILL of the physics node')
     parser.add_argument('--startup-timeout', type=float, default=300.0)
     return parser.parse_args(argv)
 
@@ -576,9 +652,17 @@ def main(argv=None) -> int:
         outcomes = run_corpus(runner, cases, args.case_timeout)
         print(f'corpus: {len(cases)} cases in {time.monotonic() - started:.0f} s', flush=True)
         concurrency = concurrent_plans(runner, points, args.concurrent, 600.0) if args.concurrent else {}
+        load = steady_load(runner, points, args.load_period, args.load_duration) if args.load_duration else {}
         memory = graph.memory_mb()
-        peers = [] if args.no_dead_peer else [dead_peer(runner, points, signal.SIGINT)]
-        print(format_table(summarize(outcomes), concurrency, peers, memory))
+        peers = []
+        if not args.no_dead_peer:
+            peers.append(dead_peer(runner, points, signal.SIGINT))
+            graph.restart('physics_node')
+            restarted = graph.log_path('physics_node_restarted')
+            runner.spin_until(lambda: 'serving' in restarted.read_text(), 300.0)
+            runner.spin_until(lambda: False, 2.0)
+            peers.append(dead_peer(runner, points, signal.SIGKILL, timeout_s=args.kill_timeout))
+        print(format_table(summarize(outcomes), concurrency, peers, memory, load))
     finally:
         if runner is not None:
             runner.close()
