@@ -49,3 +49,10 @@ def tiny_checkpoint(tmp_path_factory, tiny_config, encoder):
 def rng():
     """Return a fixed random generator."""
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope='session')
+def segmenter():
+    """Return the shipped checkpoint with its encoder (what the node serves)."""
+    from dexgrasp_affordance.segmenter import AffordanceSegmenter
+    return AffordanceSegmenter()

@@ -27,7 +27,8 @@ def node_process(ros_env, tiny_checkpoint):
     """Start the installed node (with a tiny checkpoint: the test checks plumbing, not accuracy)."""
     assert EXECUTABLE.is_file(), f'{EXECUTABLE} missing: build with colcon first (see the package README)'
     process = subprocess.Popen(
-        [str(EXECUTABLE), '--ros-args', '-p', f'checkpoint:={tiny_checkpoint}', '-p', 'threshold:=0.3'],
+        [str(EXECUTABLE), '--ros-args', '-r', '__ns:=/dexgrasp', '-p', f'checkpoint:={tiny_checkpoint}',
+         '-p', 'threshold:=0.3'],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     yield process
     process.terminate()
@@ -88,18 +89,34 @@ def test_good_request_gets_a_stamped_map(client_node):
     assert response.map.header.frame_id == 'camera_optical' and response.map.header.stamp.sec == 1234
     assert response.map.cloud.header.frame_id == 'camera_optical'
     fields = cloud_to_fields(response.map.cloud)
-    assert set(fields) == {'x', 'y', 'z', 'score'} and len(fields['score']) == 800
-    assert ((fields['score'] >= 0) & (fields['score'] <= 1)).all()
+    assert set(fields) == {'x', 'y', 'z', 'score', 'hold', 'free'} and len(fields['score']) == 800
+    for name in ('score', 'hold', 'free'):
+        assert ((fields[name] >= 0) & (fields[name] <= 1)).all()
     assert response.map.label == 'grasp' and response.map.threshold == pytest.approx(0.3)
     assert response.map.nearest_labels[0] == 'grasp'
     assert response.map.nearest_similarities[0] == pytest.approx(1.0, abs=1e-3)
+    # "grasp" is a phrasing of the pick-up task: hold any handle or body, keep nothing free.
+    assert (response.map.task, response.map.task_similarity) == ('pick_up', pytest.approx(1.0))
+    assert 'grasp' in response.map.hold_labels and list(response.map.free_labels) == []
+    assert response.map.task_threshold == pytest.approx(0.99) and not fields['free'].any()
+
+
+def test_a_task_text_carries_its_hold_and_free_parts(client_node):
+    from dexgrasp_hands.cloud_msgs import cloud_to_fields
+    response = _call(client_node, _cloud(_mug_points()), 'pour me some water')
+    assert response.success, response.message
+    assert response.map.task == 'pour' and 0.5 < response.map.task_similarity < 1.0
+    assert set(response.map.hold_labels) == {'grasp', 'wrap_grasp'}
+    assert set(response.map.free_labels) == {'pourable', 'contain'}
+    assert response.map.nearest_tasks[0] == 'pour' and 'task pour' in response.message
+    assert set(cloud_to_fields(response.map.cloud)) >= {'hold', 'free'}
 
 
 @pytest.mark.parametrize('case, text, expected', [
     ('empty cloud', 'grasp', 'has 0 points'),
     ('NaN cloud', 'grasp', 'NaN'),
     ('mug', '', 'text is empty'),
-    ('mug', 'xqzv blorft', 'matches no trained affordance well'),
+    ('mug', 'xqzv blorft', 'matches no known task or affordance'),
 ])
 def test_bad_requests_are_refused_with_a_reason(client_node, case, text, expected):
     points = {'empty cloud': np.zeros((0, 3), np.float32), 'NaN cloud': np.full((200, 3), np.nan, np.float32),
@@ -118,17 +135,17 @@ def test_node_still_serves_after_bad_input_and_runs_topic_mode(client_node, node
     node, _ = client_node
     assert node_process.poll() is None
     received = []
-    node.create_subscription(AffordanceMap, '/dexgrasp/affordance/map', received.append,
+    node.create_subscription(AffordanceMap, '/dexgrasp/affordance_node/map', received.append,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_publisher(String, '/dexgrasp/affordance/text', latched).publish(String(data='pour'))
-    clouds = node.create_publisher(PointCloud2, '/dexgrasp/affordance/cloud', qos_profile_sensor_data)
+    node.create_publisher(String, '/dexgrasp/affordance_node/text', latched).publish(String(data='pour'))
+    clouds = node.create_publisher(PointCloud2, '/dexgrasp/object_cloud', qos_profile_sensor_data)
     deadline = time.monotonic() + 40.0
     while not received and time.monotonic() < deadline:
         clouds.publish(_cloud(_mug_points(), frame='table'))
         rclpy.spin_once(node, timeout_sec=0.5)
-    assert received, 'no AffordanceMap on /dexgrasp/affordance/map within 40 s'
+    assert received, 'no AffordanceMap on /dexgrasp/affordance_node/map within 40 s'
     assert received[0].header.frame_id == 'table' and received[0].label == 'pour'
     assert received[0].nearest_labels[0] == 'pourable'
 
@@ -138,7 +155,7 @@ def test_parameters_are_validated(client_node):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     node, _ = client_node
-    client = node.create_client(SetParameters, '/affordance_node/set_parameters')
+    client = node.create_client(SetParameters, '/dexgrasp/affordance_node/set_parameters')
     assert client.wait_for_service(timeout_sec=20.0)
 
     def set_parameter(name, value):

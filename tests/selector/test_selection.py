@@ -1,12 +1,12 @@
-"""Functional Discriminator: aligned distance, contact regions, Chamfer ranking and its edge cases."""
+"""Functional Discriminator: aligned distance, contact regions, the task and paper rules, edge cases."""
 import numpy as np
 import pytest
-import torch
 import trimesh
 
 from dexgrasp_hands.objects import sample_object_cloud
-from dexgrasp_selector.selection import (aligned_distance, chamfer_distance_m2, contact_regions,
-                                         select_functional_grasp, SelectionConfig, SelectionError)
+from dexgrasp_selector.selection import (aligned_distance_dense, chamfer_distance_m2, contact_regions,
+                                         select_functional_grasp, select_task_grasp, SelectionConfig,
+                                         SelectionError)
 
 
 @pytest.fixture(scope='module')
@@ -25,12 +25,16 @@ def _patch_hand(centre, normal, n=64, lift_m=0.002, radius_m=0.015):
 
 
 def test_aligned_distance_favours_points_along_the_normal():
-    point = torch.zeros(1, 3)
-    normal = torch.tensor([[0.0, 0.0, 1.0]])
-    along = aligned_distance(point, normal, torch.tensor([[[0.0, 0.0, 0.005]]]))
-    beside = aligned_distance(point, normal, torch.tensor([[[0.005, 0.0, 0.0]]]))
+    point = np.zeros((1, 3))
+    normal = np.array([[0.0, 0.0, 1.0]])
+    along = aligned_distance_dense(point, normal, np.array([[[0.0, 0.0, 0.005]]]))
+    beside = aligned_distance_dense(point, normal, np.array([[[0.005, 0.0, 0.0]]]))
     assert along.item() == pytest.approx(0.005, rel=1e-5)
     assert beside.item() == pytest.approx(0.005 * np.e, rel=1e-5)
+    # The KD-tree contact masks count exactly the points the dense rule counts.
+    config = SelectionConfig(contact_threshold_m=0.006)
+    assert contact_regions(point, normal, np.array([[[0.0, 0.0, 0.005]]]), config)[0, 0]
+    assert not contact_regions(point, normal, np.array([[[0.005, 0.0, 0.0]]]), config)[0, 0]
 
 
 def test_chamfer_is_zero_for_equal_sets_and_grows_with_offset():
@@ -69,3 +73,111 @@ def test_edge_cases_say_why(sphere_cloud):
     far = hand + 1.0
     with pytest.raises(SelectionError, match='none of the 1 valid grasps touches the object'):
         select_functional_grasp(sphere_cloud.points, sphere_cloud.normals, scores, 0.5, far)
+
+
+def _task_fixture(sphere_cloud):
+    points = sphere_cloud.points
+    hold = (points[:, 0] < 0.0).astype(np.float32)           # the -x half is the handle/body to hold
+    free = (points[:, 2] > 0.035).astype(np.float32)         # the top cap is the spout to keep free
+    on_hold = _patch_hand(np.array([-0.05, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), radius_m=0.01)
+    on_free = _patch_hand(np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.0, 1.0]), radius_m=0.01)
+    near_free = _patch_hand(np.array([-0.03, 0.0, 0.04]), np.array([-0.6, 0.0, 0.8]), radius_m=0.01)
+    return hold, free, on_hold, on_free, near_free
+
+
+def test_task_rule_holds_the_hold_part_and_keeps_the_free_part_free(sphere_cloud):
+    hold, free, on_hold, on_free, near_free = _task_fixture(sphere_cloud)
+    hands = np.stack([on_free, near_free, on_hold])
+    selection = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, free, 0.5, hands)
+    assert selection.mode == 'task' and selection.best == 2
+    assert selection.keeps_free and selection.feasible == 1
+    assert selection.free_touched[2] == 0 and selection.free_touched[0] > 0 and selection.free_touched[1] > 0
+    assert selection.hold_contacts[2] == selection.contact_points[2] > 0
+    # The paper's rule on the text's own region (the spout) puts the hand on it.
+    paper = select_functional_grasp(sphere_cloud.points, sphere_cloud.normals, free, 0.5, hands)
+    assert paper.best == 0
+
+
+def test_task_rule_says_when_no_candidate_keeps_the_free_part_free(sphere_cloud):
+    hold, free, _, on_free, near_free = _task_fixture(sphere_cloud)
+    selection = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, free, 0.5,
+                                  np.stack([on_free, near_free]))
+    assert not selection.keeps_free and selection.feasible == 0
+    best = selection.best  # the compromise blocks fewer free points
+    assert selection.free_touched[best] == selection.free_touched.min()
+
+
+def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sphere_cloud):
+    hold, _, on_hold, on_free, _ = _task_fixture(sphere_cloud)
+    hands = np.stack([on_free, on_hold])
+    task = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, None, 0.5, hands)
+    paper = select_functional_grasp(sphere_cloud.points, sphere_cloud.normals, hold, 0.5, hands)
+    assert list(task.order) == list(paper.order) and task.best == 1 and task.keeps_free
+    with pytest.raises(SelectionError, match='hold region is empty'):
+        select_task_grasp(sphere_cloud.points, sphere_cloud.normals, np.zeros_like(hold), None, 0.5, hands)
+
+
+def test_unknown_selection_mode_is_refused():
+    with pytest.raises(ValueError, match="selection mode 'best'"):
+        SelectionConfig(mode='best')
+
+
+def test_fast_contact_regions_equal_the_dense_ones_on_sampled_grasps():
+    """KD-tree masks == the K x N x M aligned-distance masks, on real sampled Allegro grasps of the mug."""
+    import torch
+    from dexgrasp_hands.hand_model import HandModel
+    from dexgrasp_hands.objects import estimate_normals
+    from dexgrasp_sampler.sampler import GraspSampler
+    from dexgrasp_selector.graph import example_cloud_path
+    points = np.load(example_cloud_path())['points'].astype(np.float64)
+    normals = estimate_normals(points)
+    grasps = GraspSampler(device='cpu').sample(points, 'allegro', 8, seed=3).grasps
+    model = HandModel('allegro', n_surface_points=512)
+    with torch.no_grad():
+        hands = model.surface_cloud(model.config_from_grasp_set(grasps)).points.numpy()
+    config = SelectionConfig()
+    dense = aligned_distance_dense(points, normals, hands, config.aligned_gamma) < config.contact_threshold_m
+    fast = contact_regions(points, normals, hands, config)
+    assert dense.any(axis=1).sum() >= 4
+    np.testing.assert_array_equal(fast, dense)
+
+
+class _Verdict:
+    """A Grasp message stand-in with only the field best_first reads."""
+
+    def __init__(self, index, valid):
+        self.index = index
+        self.quality = type('Quality', (), {'physics_valid': valid})()
+
+
+def test_best_first_stops_at_the_first_valid_batch_and_agrees_with_all_when_the_top_is_valid(sphere_cloud):
+    from dexgrasp_selector.planner import best_first
+    hold, free, on_hold, on_free, near_free = _task_fixture(sphere_cloud)
+    hands = np.stack([on_free, near_free, on_hold, on_hold + [0.0, 0.002, 0.0]])
+    ranked = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, free, 0.5, hands).order
+    calls = []
+
+    def validate(batch):           # every candidate is valid: physics only confirms the ranking
+        calls.append(list(batch))
+        return [_Verdict(i, True) for i in batch]
+
+    checked = best_first(ranked, validate, batch=2, k=1, max_validated=64)
+    assert len(calls) == 1 and [v.index for v in checked] == list(ranked[:2])
+    # 'all': validate everything, then rank the valid ones: the same first choice.
+    everything = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, free, 0.5, hands)
+    assert checked[0].index == everything.best == ranked[0]
+
+
+def test_best_first_goes_on_until_k_are_valid_and_respects_the_cap():
+    from dexgrasp_selector.planner import best_first
+    valid = {5, 7}
+    calls = []
+
+    def validate(batch):
+        calls.append(list(batch))
+        return [_Verdict(i, i in valid) for i in batch]
+
+    checked = best_first(range(10), validate, batch=3, k=2, max_validated=64)
+    assert calls == [[0, 1, 2], [3, 4, 5], [6, 7, 8]] and len(checked) == 9
+    calls.clear()
+    assert len(best_first(range(10), validate, batch=3, k=5, max_validated=4)) == 4 and calls[-1] == [3]

@@ -61,6 +61,8 @@ class TrainConfig:
     checkpoint_every: int = 200
     eval_every: int = 500
     max_minutes: float = 0.0             # stop (after checkpointing) when the wall clock passes this; 0 = off
+    phrasing_probability: float = 0.0    # chance per step and label that its slot gets a LABEL_PHRASINGS text
+    init_from: str = ''                  # checkpoint whose EMA weights start the run (fine-tuning)
     device: str = 'cpu'
     model: ModelConfig = field(default_factory=ModelConfig)
     data: DataConfig = field(default_factory=DataConfig)

@@ -19,7 +19,8 @@ import numpy as np
 
 from .checkpoint import default_checkpoint, load_checkpoint
 from .data.dataset import procedural_set, real_set
-from .labels import PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder, label_to_text
+from .labels import LABEL_PHRASINGS, nearest_labels, PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder, \
+    label_to_text
 from .metrics import confusion, scores_from_confusion
 from .segmenter import relative_scores
 from .train import predict_set
@@ -43,6 +44,32 @@ def score_set(model, clouds, embeddings, device) -> tuple:
     predicted = predict_set(model, clouds, embeddings, device)
     matrix = confusion(predicted, clouds.labels, len(SEEN_LABELS))
     return scores_from_confusion(matrix, SEEN_LABELS), predicted
+
+
+def synonym_slots(encoder) -> list:
+    """Return the training label each unseen synonym lands on in the node's default ``nearest`` mode.
+
+    The nearest label over the label texts and their training phrasings (``LABEL_PHRASINGS``); the
+    synonyms themselves are in neither.
+    """
+    texts = [(label, label_to_text(label)) for label in SEEN_LABELS]
+    texts += [(label, text) for label, phrasings in LABEL_PHRASINGS.items() for text in phrasings]
+    vectors = encoder.encode([text for _, text in texts])
+    owners = [label for label, _ in texts]
+    return [nearest_labels(encoder.encode([synonym])[0], vectors, owners, top_k=1).best_label
+            for synonym in UNSEEN_SYNONYMS]
+
+
+def nearest_mode_miou(predicted_seen: np.ndarray, truth: np.ndarray, slots: list) -> float:
+    """Return the synonyms' mIoU in nearest mode: synonym i's region is where its slot label wins."""
+    ious = []
+    for i, slot in enumerate(slots):
+        target = truth == i
+        if not target.any():
+            continue
+        region = predicted_seen == SEEN_LABELS.index(slot)
+        ious.append(_binary_iou(region, target))
+    return float(np.mean(ious)) if ious else 0.0
 
 
 def _binary_iou(region: np.ndarray, truth: np.ndarray) -> float:
@@ -118,23 +145,42 @@ def _example_heatmaps(checkpoint: Path, device: str, path: Path):
     save_heatmap_grid(rows, path)
 
 
+def table_rows(model, sets: dict, embeddings: dict, slots: list, device: str) -> list:
+    """One row per (objects, view, vocabulary): training labels, synonyms (open), synonyms (nearest)."""
+    rows = []
+    for (source, view), clouds in sets.items():
+        seen_prediction = None
+        for vocabulary, label_embeddings in embeddings.items():
+            scores, predicted = score_set(model, clouds, label_embeddings, device)
+            seen_prediction = predicted if vocabulary == 'seen' else seen_prediction
+            rows.append({'objects': source, 'view': view, 'labels': vocabulary, 'clouds': len(clouds),
+                         'miou': scores.miou, 'acc': scores.accuracy, 'macc': scores.mean_class_accuracy,
+                         'classes': scores.classes_present})
+        rows.append({'objects': source, 'view': view, 'labels': 'unseen, nearest', 'clouds': len(clouds),
+                     'miou': nearest_mode_miou(seen_prediction, clouds.labels, slots), 'acc': float('nan'),
+                     'macc': float('nan'), 'classes': rows[-1]['classes']})
+    return rows
+
+
 def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_variants: int = 10,
                    procedural_count: int | None = None, threshold: float = 0.5,
-                   pictures: bool = True) -> dict:
-    """Evaluate and write ``out/evaluation.md`` (+ PNGs); return the numbers."""
+                   pictures: bool = True, baseline: Path | None = None) -> dict:
+    """Evaluate and write ``out/evaluation.md`` (+ PNGs); return the numbers.
+
+    ``baseline``: another checkpoint scored on the very same clouds, shown beside (the shipped one before).
+    """
     started = time.time()
     model, config, labels, cache, payload = load_checkpoint(checkpoint, device)
     encoder = TextEncoder(cache=cache)
     embeddings = {'seen': encoder.encode(SEEN_LABELS), 'unseen': encoder.encode(UNSEEN_SYNONYMS)}
+    slots = synonym_slots(encoder)
     count = procedural_count or config.data.procedural_eval
     sets = evaluation_sets(config, config.model.num_points, real_variants, count)
-    rows, per_class = [], {}
-    for (source, view), clouds in sets.items():
-        for vocabulary, label_embeddings in embeddings.items():
-            scores, _ = score_set(model, clouds, label_embeddings, device)
-            rows.append({'objects': source, 'view': view, 'labels': vocabulary, 'clouds': len(clouds),
-                         'miou': scores.miou, 'acc': scores.accuracy, 'macc': scores.mean_class_accuracy,
-                         'classes': scores.classes_present})
+    rows, per_class = table_rows(model, sets, embeddings, slots, device), {}
+    if baseline is not None:
+        baseline_model = load_checkpoint(baseline, device)[0]
+        for row, old in zip(rows, table_rows(baseline_model, sets, embeddings, slots, device)):
+            row['baseline_miou'] = old['miou']
     procedural_all = [sets[('procedural (held-out)', v)] for v in ('full', 'partial')]
     from .data.dataset import concatenate
     procedural_all = concatenate(procedural_all)
@@ -146,25 +192,35 @@ def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_varian
         _plot_per_class(per_class, out / 'per_label_iou.png')
         _example_heatmaps(checkpoint, device, out / 'heatmaps_contactdb.png')
     report = _markdown(checkpoint, payload, config, rows, per_class, phrases, time.time() - started, pictures,
-                       threshold)
+                       threshold, baseline, slots)
     (out / 'evaluation.md').write_text(report)
     return {'rows': rows, 'per_class': per_class, 'phrases': phrases}
 
 
-def _markdown(checkpoint, payload, config, rows, per_class, phrases, seconds, pictures, threshold) -> str:
+def _markdown(checkpoint, payload, config, rows, per_class, phrases, seconds, pictures, threshold,
+              baseline=None, slots=()) -> str:
+    before = f'`{Path(baseline).name}` (before) | ' if baseline else ''
     lines = ['# Affordance segmentation: evaluation', '',
              f'Checkpoint `{Path(checkpoint).name}` (step {payload.get("step", "?")}, '
              f'{config.model.num_points} points, width {config.model.width}); '
              f'held-out ContactDB objects: {", ".join(config.data.real_eval)}; '
              f'training meshes: {", ".join(config.data.real_train)}. '
              'Metrics in percent, averaged over the labels present in each set; clouds randomly rotated '
-             '(SO(3)) and normalized to the unit sphere. Regenerate with `evaluate_affordance`.', '',
-             '| objects | view | labels | clouds | labels present | mIoU | Acc | mAcc |',
-             '|---|---|---|---:|---:|---:|---:|---:|']
+             '(SO(3)) and normalized to the unit sphere. Regenerate with `evaluate_affordance`. '
+             'Labels: `seen` the training labels; `unseen` OpenAD\'s synonyms in their place (open '
+             'vocabulary: the synonym\'s own embedding competes); `unseen, nearest` the synonym takes the '
+             'training label nearest to it over the label texts and their training phrasings (the node\'s '
+             'default text_mode), its region is where that label wins.', '',
+             f'| objects | view | labels | clouds | labels present | {before}mIoU | Acc | mAcc |',
+             f'|---|---|---|---:|---:|{"---:|" if baseline else ""}---:|---:|---:|']
     for row in rows:
+        old = f'{row["baseline_miou"]:.1f} | ' if baseline else ''
         lines.append(f'| {row["objects"]} | {row["view"]} | {row["labels"]} | {row["clouds"]} '
                      f'| {row["classes"]} '
-                     f'| {row["miou"]:.1f} | {row["acc"]:.1f} | {row["macc"]:.1f} |')
+                     f'| {old}{row["miou"]:.1f} | {row["acc"]:.1f} | {row["macc"]:.1f} |')
+    if slots:
+        mapping = ', '.join(f'{s} -> {slot}' for s, slot in zip(UNSEEN_SYNONYMS, slots) if s != 'none')
+        lines += ['', f'Nearest-mode slots of the synonyms: {mapping}.']
     lines += ['', '## Per-label IoU, held-out procedural objects (full + partial)', '',
               '| label | IoU | unseen synonym | IoU |', '|---|---:|---|---:|']
     for label in SEEN_LABELS:
@@ -198,10 +254,12 @@ def main(argv=None):
     parser.add_argument('--real-variants', type=int, default=10, help='rotations/views per held-out mesh')
     parser.add_argument('--procedural', type=int, default=None, help='held-out procedural objects')
     parser.add_argument('--no-pictures', action='store_true')
+    parser.add_argument('--baseline', type=Path, default=None,
+                        help='another checkpoint scored on the same clouds (its mIoU shown beside)')
     args = parser.parse_args(argv)
     result = run_evaluation(args.checkpoint or default_checkpoint(), args.out, args.device,
                             args.real_variants,
-                            args.procedural, pictures=not args.no_pictures)
+                            args.procedural, pictures=not args.no_pictures, baseline=args.baseline)
     for row in result['rows']:
         print(f'{row["objects"]:28s} {row["view"]:8s} {row["labels"]:7s} mIoU {row["miou"]:5.1f} '
               f'Acc {row["acc"]:5.1f} mAcc {row["macc"]:5.1f}')

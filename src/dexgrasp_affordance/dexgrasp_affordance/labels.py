@@ -29,6 +29,30 @@ PHRASES = {
     'twist the cap off': 'openable',
     'push the button': 'press',
 }
+# Extra phrasings of each label for training (TrainConfig.phrasing_probability): the label's slot gets
+# one of these instead of the label's own text, so the point features learn a region of text space, not
+# one point. None is one of OpenAD's unseen synonyms above or a PHRASES text: those stay held out.
+LABEL_PHRASINGS = {
+    'grasp': ('handle', 'hold the handle', 'grip', 'hold it here', 'the part to hold'),
+    'contain': ('container', 'hold liquid', 'the inside', 'store things inside', 'hollow'),
+    'lift': ('lift up', 'carry by the handles', 'pick up', 'hoist'),
+    'openable': ('open', 'lid', 'cap', 'unscrew', 'open the lid'),
+    'layable': ('lie down', 'lay on it', 'sleep on it', 'mattress'),
+    'sittable': ('sit', 'seat', 'sit on it', 'sit down'),
+    'support': ('hold up', 'surface to put things on', 'flat support', 'rest things on it'),
+    'wrap_grasp': ('wrap the hand around', 'hold the body', 'grip the body', 'encircle'),
+    'pourable': ('spout', 'rim', 'pour out', 'opening to pour from', 'lip'),
+    'move': ('shift', 'slide it', 'move it', 'relocate'),
+    'display': ('screen', 'show', 'look at the screen', 'monitor'),
+    'pushable': ('push open', 'shove', 'press against', 'push it'),
+    'pull': ('pull open', 'tug', 'pull the handle', 'yank'),
+    'listen': ('ear', 'sound', 'listen to music', 'speaker'),
+    'wear': ('put on', 'wear it', 'headband', 'dress'),
+    'press': ('button', 'press down', 'switch', 'trigger', 'squeeze'),
+    'cut': ('blade', 'slice it', 'chop', 'cutting edge', 'carve'),
+    'stab': ('point', 'tip', 'pierce', 'poke', 'sharp end'),
+    'none': ('nothing', 'no affordance', 'plain part'),
+}
 EMBEDDING_DIM = 384
 NONE_LABEL = 'none'
 

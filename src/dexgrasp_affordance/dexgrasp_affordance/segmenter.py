@@ -27,6 +27,8 @@ from scipy.spatial import cKDTree
 from .checkpoint import default_checkpoint, load_checkpoint
 from .data.views import normalize_cloud
 from .labels import LabelMatch, TextEncoder, label_to_text, nearest_labels
+from .tasks import (DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, group_scores,
+                    TASK_REGION_THRESHOLD, TaskMatch, TaskResolver)
 
 MIN_POINTS = 16
 TEXT_MODES = ('nearest', 'open')
@@ -51,6 +53,28 @@ class AffordanceResult:
         return self.scores >= self.threshold
 
 
+@dataclass
+class TaskSegmentation:
+    """A task text on one cloud: the task understood, its hold and free scores, the paper's label score."""
+
+    task: TaskMatch           # how the text was understood (task, similarity, hold and free labels)
+    label_match: LabelMatch   # the training labels nearest to the text itself (the paper's region)
+    scores: np.ndarray        # (N,) the nearest label's score, as ``segment`` gives it (paper mode)
+    hold: np.ndarray          # (N,) pooled score of the task's hold labels, 1 where they win
+    free: np.ndarray          # (N,) pooled score of the task's free labels (zeros when none)
+    threshold: float
+
+    @property
+    def hold_region(self) -> np.ndarray:
+        """Points the grasp should touch: a hold label is their most likely label (near-ties: free)."""
+        return (self.hold >= TASK_REGION_THRESHOLD) & ~self.free_region
+
+    @property
+    def free_region(self) -> np.ndarray:
+        """Points the grasp must leave free: a free label is their most likely label."""
+        return self.free >= TASK_REGION_THRESHOLD
+
+
 class AffordanceSegmenter:
     """A loaded checkpoint plus the text encoder; thread-safe for one call at a time per instance."""
 
@@ -64,6 +88,16 @@ class AffordanceSegmenter:
         self.label_embeddings = self.encoder.encode(self.labels)
         self.cloud_size = int(cloud_size or self.config.model.num_points)
         self.seed = seed
+        self._resolver = None
+
+    def resolver(self, min_task_similarity: float = DEFAULT_MIN_TASK_SIMILARITY,
+                 min_label_similarity: float = DEFAULT_MIN_LABEL_SIMILARITY) -> TaskResolver:
+        """Return the task resolver on this segmenter's encoder (built once; thresholds as given)."""
+        if self._resolver is None:
+            self._resolver = TaskResolver(self.encoder, labels=self.labels)
+        self._resolver.min_task_similarity = min_task_similarity
+        self._resolver.min_label_similarity = min_label_similarity
+        return self._resolver
 
     def match(self, text: str, top_k: int = 3) -> LabelMatch:
         """Return the training labels nearest to ``text`` with their cosine similarities."""
@@ -117,6 +151,31 @@ class AffordanceSegmenter:
         return AffordanceResult(scores=_to_input_points(points, sampled, relative).astype(np.float32),
                                 match=match, threshold=threshold,
                                 probabilities=_to_input_points(points, sampled, probabilities[:, slot]))
+
+    def segment_task(self, points: np.ndarray, text: str, threshold: float = 0.5, text_mode: str = 'nearest',
+                     task: TaskMatch | None = None) -> TaskSegmentation:
+        """Score every point for the hold and free parts of the task ``text`` means, in one network pass.
+
+        ``task`` is the text's resolution when the caller already has it (default: ``resolver()``'s).
+        Raises TaskRefused for a text that names no task or label, SegmentationError for a bad cloud.
+        """
+        task = task if task is not None else self.resolver().resolve(text)
+        text = text.strip()
+        if text_mode not in TEXT_MODES:
+            raise SegmentationError(f'text_mode {text_mode!r}; expected one of {TEXT_MODES}')
+        label_match = self.match(text)
+        slot = self.labels.index(label_match.best_label)
+        label_texts = [label_to_text(label) for label in self.labels]
+        sampled, closed = self.probabilities(points, label_texts)
+        if text_mode == 'open':
+            label_texts[slot] = text
+            _, opened = self.probabilities(points, label_texts)
+        else:
+            opened = closed
+        hold, free = group_scores(closed, self.labels, task.task)
+        values = np.stack([relative_scores(opened, slot), hold, free], axis=1)
+        scores, hold, free = _to_input_points(points, sampled, values).T.astype(np.float32)
+        return TaskSegmentation(task, label_match, scores, hold, free, threshold)
 
 
 def relative_scores(probabilities: np.ndarray, slot: int) -> np.ndarray:

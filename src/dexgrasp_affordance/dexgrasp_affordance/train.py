@@ -22,7 +22,7 @@ import torch
 from .checkpoint import save_checkpoint
 from .config import TrainConfig
 from .data.dataset import AugmentedLoader, CloudSet, procedural_set, training_set
-from .labels import PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder
+from .labels import LABEL_PHRASINGS, PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder
 from .metrics import confusion, scores_from_confusion
 from .model import OpenAD, affordance_loss, class_weights
 
@@ -73,6 +73,30 @@ def _learning_rate(config: TrainConfig, step: int, minutes: float = 0.0) -> floa
     return config.learning_rate * (0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0))))
 
 
+def phrased_embeddings(phrasings: list, embeddings: torch.Tensor, probability: float,
+                       rng: np.random.Generator) -> torch.Tensor:
+    """Return one step's label embeddings: each slot swapped, with ``probability``, for a phrasing."""
+    if probability <= 0.0:
+        return embeddings
+    rows = list(embeddings)
+    for i, options in enumerate(phrasings):
+        if options is not None and rng.random() < probability:
+            rows[i] = options[int(rng.integers(len(options)))]
+    return torch.stack(rows)
+
+
+def _initialize_from(model: OpenAD, ema: OpenAD, config: TrainConfig, path: Path):
+    """Start from a trained checkpoint's EMA weights (same network); the optimizer starts fresh."""
+    from .checkpoint import load_checkpoint
+    trained, trained_config, labels, _, _ = load_checkpoint(path, 'cpu')
+    if trained_config.model != config.model or list(labels) != list(SEEN_LABELS):
+        raise SystemExit(f'--init-from {path}: its network {trained_config.model} or labels differ from '
+                         'this run')
+    model.load_state_dict(trained.state_dict())
+    ema.load_state_dict(trained.state_dict())
+    print(f'initialized from {path}', flush=True)
+
+
 def plot_curves(history: list, path: Path):
     """Draw training loss and held-out mIoU against the step."""
     import matplotlib
@@ -96,7 +120,10 @@ def plot_curves(history: list, path: Path):
 
 def text_cache_for_checkpoint(encoder: TextEncoder) -> dict:
     """Embed every label, synonym and phrase the evaluation uses, so a checkpoint carries them."""
-    encoder.encode(list(SEEN_LABELS) + list(UNSEEN_SYNONYMS) + list(PHRASES))
+    from .tasks import TaskResolver
+    phrasings = [text for texts in LABEL_PHRASINGS.values() for text in texts]
+    encoder.encode(list(SEEN_LABELS) + list(UNSEEN_SYNONYMS) + list(PHRASES) + phrasings)
+    TaskResolver(encoder)  # its phrasings, so a node never loads the transformer for a known task
     return encoder.cache()
 
 
@@ -132,6 +159,8 @@ def train(config: TrainConfig, run: Path, resume: bool = False, ship: Path | Non
                                   weight_decay=config.weight_decay)
     step, history = 0, []
     last = run / 'last.pt'
+    if config.init_from and not (resume and last.is_file()):
+        _initialize_from(model, ema, config, Path(config.init_from))
     if resume and last.is_file():
         state = torch.load(last, map_location=device, weights_only=False)
         model.load_state_dict(state['train_model_state'])
@@ -143,6 +172,9 @@ def train(config: TrainConfig, run: Path, resume: bool = False, ship: Path | Non
     loader = iter(AugmentedLoader(train_set, config.batch_size, seed=config.seed + step,
                                   rotate=config.data.random_rotation))
     embeddings = torch.as_tensor(label_embeddings, device=device)
+    phrasings = [torch.as_tensor(encoder.encode(LABEL_PHRASINGS.get(label, ())), device=device)
+                 if LABEL_PHRASINGS.get(label) else None for label in SEEN_LABELS]
+    text_rng = np.random.default_rng([config.seed, step, 17])
     started, recent, first_step = time.time(), [], step
     # The clock carries over a resume, so --max-minutes is the budget of the whole run.
     minutes_before = next((h['minutes'] for h in reversed(history) if 'minutes' in h), 0.0)
@@ -158,7 +190,8 @@ def train(config: TrainConfig, run: Path, resume: bool = False, ship: Path | Non
         for group in optimizer.param_groups:
             group['lr'] = _learning_rate(config, step, (time.time() - started) / 60.0 + minutes_before)
         points, labels = next(loader)
-        loss = affordance_loss(model(points.to(device), embeddings), labels.to(device), weights)
+        step_embeddings = phrased_embeddings(phrasings, embeddings, config.phrasing_probability, text_rng)
+        loss = affordance_loss(model(points.to(device), step_embeddings), labels.to(device), weights)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -208,6 +241,10 @@ def parse_args(argv=None):
     parser.add_argument('--real-variants', type=int, default=None)
     parser.add_argument('--width', type=int, default=None, help='backbone channel multiplier')
     parser.add_argument('--device', default='cpu')
+    parser.add_argument('--phrasing-probability', type=float, default=0.0,
+                        help='chance per step and label of training on one of its LABEL_PHRASINGS instead')
+    parser.add_argument('--init-from', default='', help='start from this checkpoint\'s EMA weights')
+    parser.add_argument('--threads', type=int, default=0, help='torch threads (0: torch default)')
     parser.add_argument('--seed', type=int, default=0)
     return parser.parse_args(argv)
 
@@ -217,7 +254,8 @@ def main(argv=None):
     args = parse_args(argv)
     config = TrainConfig(seed=args.seed, batch_size=args.batch_size, iterations=args.iterations,
                          learning_rate=args.learning_rate, checkpoint_every=args.checkpoint_every,
-                         eval_every=args.eval_every, max_minutes=args.max_minutes, device=args.device)
+                         eval_every=args.eval_every, max_minutes=args.max_minutes, device=args.device,
+                         phrasing_probability=args.phrasing_probability, init_from=args.init_from)
     config.data.seed = args.seed
     if args.procedural_train is not None:
         config.data.procedural_train = args.procedural_train
@@ -229,7 +267,7 @@ def main(argv=None):
         saved = torch.load(args.run / 'last.pt', map_location='cpu', weights_only=False)['config']
         config = TrainConfig.from_dict(saved)
         config.iterations, config.max_minutes = args.iterations, args.max_minutes
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    torch.set_num_threads(args.threads or max(1, torch.get_num_threads()))
     train(config, args.run, resume=args.resume, ship=args.ship)
 
 

@@ -11,8 +11,10 @@ string failure_reason              # empty when valid
 
 # Functional Discriminator (dexgrasp_selector)
 bool affordance_checked false
-float64 affordance_distance_m 0.0  # Chamfer distance, contact region to affordance region, metres
+float64 affordance_distance_m 0.0  # Chamfer distance, contact region to the hold (task) or affordance (paper) region, m
 uint32 contact_points 0            # object points in the contact region
+uint32 hold_contact_points 0       # of those, on the task's hold region (selection_mode task)
+uint32 free_points_touched 0       # free-region points within the free margin of the hand (0: keeps them free)
 
 # Overall rank score: higher is better
 float64 score 0.0

@@ -20,7 +20,7 @@ from dexgrasp_hands.grasp_msgs import GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from dexgrasp_hands.objects import estimate_normals
-from .selection import select_functional_grasp, SelectionConfig, SelectionError
+from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
 POLL_S = 0.2        # how often a waiting plan looks at the graph (server count, cancel)
@@ -50,6 +50,10 @@ class PlanSettings:
     peer_lost_s: float = 0.5                # a stage fails once its service has had no server for this long
     affordance_threshold: float = -1.0       # < 0: the threshold the affordance node reports
     selection: SelectionConfig = field(default_factory=SelectionConfig)
+    validation: str = 'best_first'          # or 'all': every sampled grasp through physics, then select
+    validate_batch: int = 8                 # best-first: grasps per ValidateGrasps call
+    best_first_k: int = 1                   # best-first: stop once this many are valid
+    max_validated: int = 256                # best-first: give up after validating this many
 
 
 @dataclass
@@ -62,6 +66,28 @@ class PlanResult:
     timings: dict
     message: str
     contact_points: np.ndarray = None        # object points in the best grasp's contact region
+
+
+VALIDATION_MODES = ('best_first', 'all')
+
+
+def best_first(order, validate, batch: int, k: int, max_validated: int, between=lambda: None) -> list:
+    """Validate candidates in ``order`` (best first), ``batch`` at a time, until ``k`` are valid.
+
+    ``validate(indices)`` returns their Grasp messages with verdicts; ``between()`` runs between batches
+    (a cancel check). Returns every grasp validated, in the order validated.
+    """
+    checked, found = [], 0
+    order = list(order)[:max_validated]
+    for start in range(0, len(order), batch):
+        if start:
+            between()
+        verdicts = validate(order[start:start + batch])
+        checked += verdicts
+        found += sum(1 for grasp in verdicts if grasp.quality.physics_valid)
+        if found >= k:
+            break
+    return checked
 
 
 class Planner:
@@ -147,23 +173,83 @@ class Planner:
         sampled = self._wait(sample_call, self.settings.sample_timeout_s, cancelled)
         timings['sample'] = time.monotonic() - started
         self._stop_if(cancelled)
+        best_first = self.settings.validation == 'best_first'
+        if best_first:          # the ranking needs the affordance map before any physics
+            segmented = self._wait_segment(segment_call, started, timings, report, cancelled)
         report('validate', 0.35)
         validate_started = time.monotonic()
-        validated = self._wait(self._call('validate', ValidateGrasps.Request(
-            cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s, cancelled)
+        if best_first:
+            validated = self._validate_best_first(cloud, mesh, sampled, hand_name, points, segmented.map,
+                                                  cancelled)
+        else:
+            validated = self._wait(self._call('validate', ValidateGrasps.Request(
+                cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s,
+                cancelled).grasps
         timings['validate'] = time.monotonic() - validate_started
         self._stop_if(cancelled)
-        report('segment', 0.8)
-        segmented = self._wait(segment_call, self.settings.segment_timeout_s, cancelled)
-        # Ran beside sampling, so it is timed from the start (to now, when it was sent again).
-        timings['segment'] = (segment_call.done_at or time.monotonic()) - started
+        if not best_first:
+            segmented = self._wait_segment(segment_call, started, timings, report, cancelled)
         report('select', 0.9)
         select_started = time.monotonic()
-        result = self._select(hand_name, points, validated.grasps, segmented.map, count)
+        result = self._select(hand_name, points, validated, segmented.map, count)
+        result.message += (f'; validated {len(validated.grasps)} of {count} '
+                           f'({self.settings.validation.replace("_", "-")})')
         timings['select'] = time.monotonic() - select_started
         timings['total'] = time.monotonic() - started
         result.timings = timings
         return result
+
+    def _wait_segment(self, segment_call, started, timings, report, cancelled):
+        report('segment', 0.3)
+        segmented = self._wait(segment_call, self.settings.segment_timeout_s, cancelled)
+        # Ran beside sampling, so it is timed from the start (to now, when it was sent again).
+        timings['segment'] = (segment_call.done_at or time.monotonic()) - started
+        return segmented
+
+    def _validate_best_first(self, cloud, mesh, sampled, hand_name: str, points: np.ndarray, affordance_map,
+                             cancelled) -> GraspArray:
+        """Validate the sampled grasps best first; return every grasp validated (verdicts filled).
+
+        The selection rule ranks them before any physics; they go through physics in that order, a batch at
+        a time, until ``best_first_k`` are valid.
+        """
+        order = self._selection(hand_name, points, list(sampled.grasps.grasps), sampled.grasps.header,
+                                affordance_map).order
+
+        def validate(batch):
+            grasps = [sampled.grasps.grasps[i] for i in batch]
+            request = ValidateGrasps.Request(cloud=cloud, mesh=mesh, grasps=grasps)
+            return self._wait(self._call('validate', request), self.settings.validate_timeout_s,
+                              cancelled).grasps.grasps
+
+        checked = best_first(order, validate, self.settings.validate_batch, self.settings.best_first_k,
+                             self.settings.max_validated, lambda: self._stop_if(cancelled))
+        return GraspArray(header=sampled.grasps.header, request_id=sampled.grasps.request_id, grasps=checked)
+
+    def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
+        """Run the selection rule (task or paper, from the settings) over posed grasp messages."""
+        model = self._hand_model(hand_name)
+        try:
+            grasp_set = msg_to_grasp_set(GraspArray(header=header, grasps=grasps), model.joint_names)
+        except GraspMessageError as error:
+            raise PlanError('select', f'unreadable grasps: {error}') from error
+        with torch.no_grad():
+            hand_points = model.surface_cloud(model.config_from_grasp_set(grasp_set)).points.numpy()
+        fields = _fields_on(points, affordance_map)
+        threshold = self.settings.affordance_threshold
+        threshold = affordance_map.threshold if threshold < 0 else threshold
+        config = self.settings.selection
+        normals = estimate_normals(points)
+        try:
+            if config.mode == 'task':
+                if 'hold' not in fields:
+                    raise SelectionError('the affordance map has no "hold" field (an affordance node older '
+                                         'than task semantics?); set selection_mode to paper')
+                return select_task_grasp(points, normals, fields['hold'], fields.get('free'),
+                                         affordance_map.task_threshold, hand_points, config)
+            return select_functional_grasp(points, normals, fields['score'], threshold, hand_points, config)
+        except SelectionError as error:
+            raise PlanError('select', str(error)) from error
 
     def _select(self, hand_name: str, points: np.ndarray, validated: GraspArray, affordance_map,
                 sampled_count: int) -> PlanResult:
@@ -172,34 +258,28 @@ class Planner:
             reasons = _count_reasons(validated.grasps)
             raise PlanError('select', f'none of the {len(validated.grasps)} sampled grasps passed the '
                                       f'physics test ({reasons})')
-        model = self._hand_model(hand_name)
-        try:
-            grasp_set = msg_to_grasp_set(GraspArray(header=validated.header, grasps=valid), model.joint_names)
-        except GraspMessageError as error:
-            raise PlanError('select', f'physics node returned unreadable grasps: {error}') from error
-        with torch.no_grad():
-            hand_points = model.surface_cloud(model.config_from_grasp_set(grasp_set)).points.numpy()
-        scores = _scores_on(points, affordance_map)
-        threshold = self.settings.affordance_threshold
-        threshold = affordance_map.threshold if threshold < 0 else threshold
-        try:
-            selection = select_functional_grasp(points, estimate_normals(points), scores, threshold,
-                                                hand_points, self.settings.selection)
-        except SelectionError as error:
-            raise PlanError('select', str(error)) from error
+        config = self.settings.selection
+        selection = self._selection(hand_name, points, valid, validated.header, affordance_map)
         ranked = GraspArray(header=validated.header, request_id=validated.request_id)
-        for rank, k in enumerate(selection.order):
+        for k in selection.order:
             grasp = valid[k]
             distance = float(np.sqrt(selection.chamfer_m2[k]))
             grasp.quality.affordance_checked = True
             grasp.quality.affordance_distance_m = distance
             grasp.quality.contact_points = int(selection.contact_points[k])
+            if selection.mode == 'task':
+                grasp.quality.hold_contact_points = int(selection.hold_contacts[k])
+                grasp.quality.free_points_touched = int(selection.free_touched[k])
             grasp.quality.score = float(np.exp(-distance / 0.02))
             ranked.grasps.append(grasp)
         best = ranked.grasps[0]
-        message = (f'chose grasp {best.id} of {len(valid)} valid ({sampled_count} sampled): '
-                   f'{best.quality.contact_points} contact points, affordance distance '
+        message = (f'chose grasp {best.id} of {len(valid)} valid ({sampled_count} sampled) for '
+                   f'{_understood(affordance_map, config.mode)}: {best.quality.contact_points} contact '
+                   'points, '
+                   f'distance to the {"hold" if selection.mode == "task" else "affordance"} region '
                    f'{best.quality.affordance_distance_m * 1000:.1f} mm')
+        if selection.mode == 'task':
+            message += _free_note(selection)
         return PlanResult(best, ranked, affordance_map, {}, message,
                           points[selection.contact_masks[selection.best]])
 
@@ -303,14 +383,34 @@ def _count_reasons(grasps) -> str:
     return ', '.join(f'{n} {reason}' for reason, n in sorted(reasons.items(), key=lambda item: -item[1]))
 
 
-def _scores_on(points: np.ndarray, affordance_map) -> np.ndarray:
-    """Affordance scores of the request's points; a downsampled map is carried over by nearest neighbour."""
+def _understood(affordance_map, mode: str) -> str:
+    if mode == 'task' and affordance_map.task:
+        return f'task {affordance_map.task} (similarity {affordance_map.task_similarity:.2f})'
+    return f'affordance {affordance_map.label!r}'
+
+
+def _free_note(selection) -> str:
+    if not selection.free_mask.any():
+        return '; the task keeps nothing free'
+    if selection.keeps_free:
+        return f'; keeps the free parts free ({selection.feasible} of {len(selection.contact_points)} do)'
+    touched = int(selection.free_touched[selection.best])
+    return (f'; NO candidate keeps the free parts free: best compromise touches {touched} free points '
+            '(sample more candidates)')
+
+
+def _fields_on(points: np.ndarray, affordance_map) -> dict:
+    """Return the map's per-point fields (score, hold, free) on the request's points.
+
+    A downsampled map is carried over by nearest neighbour.
+    """
     fields = cloud_to_fields(affordance_map.cloud)
     if 'score' not in fields or len(fields['score']) == 0:
         raise PlanError('segment', 'affordance map cloud has no "score" field or no points')
     map_points = np.stack([fields['x'], fields['y'], fields['z']], axis=-1).astype(np.float32)
-    scores = np.asarray(fields['score'], dtype=np.float32)
+    values = {name: np.asarray(fields[name], dtype=np.float32) for name in ('score', 'hold', 'free')
+              if name in fields}
     if len(map_points) == len(points) and np.allclose(map_points, points, atol=1e-6):
-        return scores
+        return values
     _, nearest = cKDTree(map_points).query(points)
-    return scores[nearest]
+    return {name: value[nearest] for name, value in values.items()}

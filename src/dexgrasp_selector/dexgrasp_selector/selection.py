@@ -1,19 +1,27 @@
-"""The Functional Discriminator's second half (paper Sec. 3.4): contact region against affordance region.
-
-The grasp whose contact region best matches the affordance region wins.
+"""The Functional Discriminator's second half: contact regions against the task's regions.
 
 * Contact region of a grasp: the object points within ``contact_threshold_m`` of the posed hand by
   GenDexGrasp's *aligned distance*, ``D(o, H) = min_h exp(gamma * (1 - <unit(h - o), n_o>)) * |h - o|``:
   a hand point straight out along the object normal counts at its distance, one beside or behind the
   surface counts up to e^(2 gamma) times farther, so points that merely pass by do not count as contact.
-* Affordance region: the object points whose affordance score is at least the threshold.
-* Score: the Chamfer distance of the two regions (squared distances, Fan et al. 2017, as in the paper);
-  the valid grasp with the smallest distance wins.
+  Since the factor is at least 1, only hand points within the threshold in plain distance can count: a
+  KD-tree finds those pairs, and the aligned distance is evaluated on them alone (same masks as the dense
+  K x N x M evaluation, a small fraction of the work).
+* ``task`` mode (default): the task names parts to hold and parts to keep free. A grasp *keeps the free
+  parts free* when no free-region point lies within ``free_margin_m`` of any hand point; among those with
+  contact on the hold region, the smallest Chamfer distance from contact region to hold region wins. When
+  no candidate keeps the free parts free, the best compromise (fewest free points touched) wins and the
+  selection says so.
+* ``paper`` mode: the paper's rule (Sec. 3.4), the valid grasp whose contact region has the smallest
+  Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
+  the named region: for "pour" that is the spout.
 """
 from dataclasses import dataclass
 
 import numpy as np
-import torch
+from scipy.spatial import cKDTree
+
+SELECTION_MODES = ('task', 'paper')
 
 
 class SelectionError(ValueError):
@@ -27,6 +35,13 @@ class SelectionConfig:
     contact_threshold_m: float = 0.01
     aligned_gamma: float = 1.0
     min_contact_points: int = 1
+    mode: str = 'task'
+    free_margin_m: float = 0.015      # a hand point this close to a free part blocks it
+
+    def __post_init__(self):
+        """Refuse an unknown mode at construction, not at the first plan."""
+        if self.mode not in SELECTION_MODES:
+            raise ValueError(f'selection mode {self.mode!r}; expected one of {SELECTION_MODES}')
 
 
 @dataclass
@@ -34,73 +49,148 @@ class Selection:
     """Ranking of the candidates: order (best first, only grasps with contact), per-grasp figures."""
 
     order: np.ndarray                 # indices into the candidates, best first
-    chamfer_m2: np.ndarray            # (K,) Chamfer distance in m^2, inf where the grasp has no contact
+    chamfer_m2: np.ndarray            # (K,) Chamfer distance to the target region in m^2, inf without contact
     contact_points: np.ndarray        # (K,) object points in each grasp's contact region
     contact_masks: np.ndarray         # (K, N) bool, the contact regions
-    affordance_mask: np.ndarray       # (N,) bool, the affordance region
+    affordance_mask: np.ndarray       # (N,) bool, the target region (hold region in task mode)
+    hold_contacts: np.ndarray = None  # (K,) contact points on the hold region (task mode)
+    free_touched: np.ndarray = None   # (K,) free-region points within the margin of the hand (task mode)
+    free_mask: np.ndarray = None      # (N,) bool, the free region (task mode)
+    mode: str = 'paper'
 
     @property
     def best(self) -> int:
         """Index of the chosen grasp."""
         return int(self.order[0])
 
+    @property
+    def keeps_free(self) -> bool:
+        """True when the chosen grasp leaves every free part free (always true in paper mode)."""
+        return self.free_touched is None or int(self.free_touched[self.best]) == 0
 
-def aligned_distance(object_points: torch.Tensor, object_normals: torch.Tensor, hand_points: torch.Tensor,
-                     gamma: float = 1.0) -> torch.Tensor:
-    """Aligned distance (K, N) of every object point to every posed hand (K, M, 3)."""
-    offsets = hand_points.unsqueeze(1) - object_points[None, :, None, :]                # (K, N, M, 3)
-    distance = offsets.norm(dim=-1).clamp(min=1e-9)
-    cosine = (offsets * object_normals[None, :, None, :]).sum(-1) / distance
-    return (torch.exp(gamma * (1.0 - cosine)) * distance).amin(dim=-1)
-
-
-def chamfer_distance_m2(region_a: np.ndarray, region_b: np.ndarray) -> float:
-    """Symmetric Chamfer distance with squared Euclidean terms (the paper's d_CD), m^2."""
-    squared = ((region_a[:, None, :] - region_b[None, :, :]) ** 2).sum(-1)
-    return float(squared.min(axis=1).mean() + squared.min(axis=0).mean())
+    @property
+    def feasible(self) -> int:
+        """How many candidates touch the hold region and keep the free parts free."""
+        if self.free_touched is None:
+            return len(self.order)
+        return int(((self.free_touched == 0) & (self.hold_contacts >= 1)).sum())
 
 
 def contact_regions(object_points: np.ndarray, object_normals: np.ndarray, hand_points: np.ndarray,
-                    config: SelectionConfig, chunk: int = 8) -> np.ndarray:
+                    config: SelectionConfig) -> np.ndarray:
     """Boolean contact masks (K, N) of object points for K posed hand clouds (K, M, 3)."""
-    points = torch.as_tensor(object_points, dtype=torch.float32)
-    normals = torch.as_tensor(object_normals, dtype=torch.float32)
-    hands = torch.as_tensor(hand_points, dtype=torch.float32)
-    masks = []
-    with torch.no_grad():
-        for start in range(0, len(hands), chunk):  # bounded memory: K x N x M distances per chunk
-            distance = aligned_distance(points, normals, hands[start:start + chunk], config.aligned_gamma)
-            masks.append((distance < config.contact_threshold_m).numpy())
-    return np.concatenate(masks) if masks else np.zeros((0, len(object_points)), dtype=bool)
+    points = np.asarray(object_points, dtype=np.float64)
+    normals = np.asarray(object_normals, dtype=np.float64)
+    masks = np.zeros((len(hand_points), len(points)), dtype=bool)
+    if len(points) == 0:
+        return masks
+    tree = cKDTree(points)
+    for k, hand in enumerate(np.asarray(hand_points, dtype=np.float64)):
+        pairs = tree.sparse_distance_matrix(cKDTree(hand), config.contact_threshold_m, output_type='ndarray')
+        if len(pairs) == 0:
+            continue
+        obj, hnd, distance = pairs['i'], pairs['j'], np.maximum(pairs['v'], 1e-9)
+        cosine = ((hand[hnd] - points[obj]) * normals[obj]).sum(-1) / distance
+        aligned = np.exp(config.aligned_gamma * (1.0 - cosine)) * distance
+        masks[k, obj[aligned < config.contact_threshold_m]] = True
+    return masks
 
 
-def affordance_region(scores: np.ndarray, threshold: float) -> np.ndarray:
+def aligned_distance_dense(object_points: np.ndarray, object_normals: np.ndarray, hand_points: np.ndarray,
+                           gamma: float = 1.0) -> np.ndarray:
+    """Return the (K, N) aligned distance by the full K x N x M evaluation (the reference of the tests)."""
+    offsets = hand_points[:, None, :, :] - object_points[None, :, None, :]
+    distance = np.maximum(np.linalg.norm(offsets, axis=-1), 1e-9)
+    cosine = (offsets * object_normals[None, :, None, :]).sum(-1) / distance
+    return (np.exp(gamma * (1.0 - cosine)) * distance).min(axis=-1)
+
+
+def chamfer_distance_m2(region_a: np.ndarray, region_b: np.ndarray, tree_b: cKDTree | None = None) -> float:
+    """Symmetric Chamfer distance with squared Euclidean terms (the paper's d_CD), m^2."""
+    tree_b = tree_b if tree_b is not None else cKDTree(region_b)
+    a_to_b, _ = tree_b.query(region_a)
+    b_to_a, _ = cKDTree(region_a).query(region_b)
+    return float((a_to_b ** 2).mean() + (b_to_a ** 2).mean())
+
+
+def free_points_touched(free_points: np.ndarray, hand_points: np.ndarray, margin_m: float) -> np.ndarray:
+    """(K,) how many free-region points lie within ``margin_m`` of each posed hand (K, M, 3)."""
+    if len(free_points) == 0:
+        return np.zeros(len(hand_points), dtype=np.int64)
+    touched = []
+    for hand in hand_points:
+        distance, _ = cKDTree(hand).query(free_points, distance_upper_bound=margin_m)
+        touched.append(int(np.isfinite(distance).sum()))
+    return np.asarray(touched, dtype=np.int64)
+
+
+def affordance_region(scores: np.ndarray, threshold: float, what: str = 'affordance') -> np.ndarray:
     """Boolean mask of points scoring at least ``threshold``; SelectionError when it is empty."""
     mask = np.asarray(scores) >= threshold
     if not mask.any():
         best = float(np.max(scores)) if len(scores) else float('nan')
-        raise SelectionError(f'affordance region is empty: no point scores >= {threshold:.2f} '
+        raise SelectionError(f'{what} region is empty: no point scores >= {threshold:.2f} '
                              f'(highest score {best:.2f}); lower the threshold or rephrase the text')
     return mask
+
+
+def _chamfer_to(object_points, masks, counts, target_mask, config) -> np.ndarray:
+    target = object_points[target_mask]
+    tree = cKDTree(target)
+    chamfer = np.full(len(masks), np.inf)
+    for k in np.flatnonzero(counts >= config.min_contact_points):
+        chamfer[k] = chamfer_distance_m2(object_points[masks[k]], target, tree)
+    return chamfer
+
+
+def _no_contact(count: int, config: SelectionConfig) -> SelectionError:
+    return SelectionError(f'none of the {count} valid grasps touches the object: no object point within '
+                          f'{config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
 
 
 def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarray,
                             affordance_scores: np.ndarray, affordance_threshold: float,
                             hand_points: np.ndarray, config: SelectionConfig = SelectionConfig()
                             ) -> Selection:
-    """Rank K valid grasps (posed hand clouds (K, M, 3)) by Chamfer distance, contact to affordance."""
+    """Rank K valid grasps (posed hand clouds (K, M, 3)) by Chamfer distance to the region (paper rule)."""
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
     affordance_mask = affordance_region(affordance_scores, affordance_threshold)
-    affordance_points = object_points[affordance_mask]
     masks = contact_regions(object_points, object_normals, hand_points, config)
     counts = masks.sum(axis=1)
-    chamfer = np.full(len(hand_points), np.inf)
-    for k in np.flatnonzero(counts >= config.min_contact_points):
-        chamfer[k] = chamfer_distance_m2(object_points[masks[k]], affordance_points)
+    chamfer = _chamfer_to(object_points, masks, counts, affordance_mask, config)
     with_contact = np.flatnonzero(np.isfinite(chamfer))
     if len(with_contact) == 0:
-        raise SelectionError(f'none of the {len(hand_points)} valid grasps touches the object: no object '
-                             f'point within {config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
+        raise _no_contact(len(hand_points), config)
     order = with_contact[np.argsort(chamfer[with_contact], kind='stable')]
     return Selection(order, chamfer, counts, masks, affordance_mask)
+
+
+def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hold_scores: np.ndarray,
+                      free_scores: np.ndarray, region_threshold: float, hand_points: np.ndarray,
+                      config: SelectionConfig = SelectionConfig()) -> Selection:
+    """Task rule: hold the hold parts, keep the free parts free; Chamfer to the hold region breaks ties.
+
+    The hold (free) region is ``hold_scores (free_scores) >= region_threshold`` (the map's
+    ``task_threshold``). Order: grasps that keep every free part free and touch the hold region, by
+    Chamfer distance; then the rest by (free points touched, Chamfer distance), so the first is the best
+    compromise when no grasp is feasible (``Selection.keeps_free`` tells).
+    """
+    if len(hand_points) == 0:
+        raise SelectionError('no physically valid grasp to choose from')
+    free_mask = np.zeros(len(object_points), dtype=bool) if free_scores is None else \
+        np.asarray(free_scores) >= region_threshold
+    # A point scored both held and free counts as free: blocking a free part is the worse mistake.
+    hold_mask = affordance_region(np.where(free_mask, 0.0, hold_scores), region_threshold, 'hold')
+    masks = contact_regions(object_points, object_normals, hand_points, config)
+    counts = masks.sum(axis=1)
+    chamfer = _chamfer_to(object_points, masks, counts, hold_mask, config)
+    with_contact = np.flatnonzero(np.isfinite(chamfer))
+    if len(with_contact) == 0:
+        raise _no_contact(len(hand_points), config)
+    hold_contacts = (masks & hold_mask).sum(axis=1)
+    touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m)
+    infeasible = ((touched > 0) | (hold_contacts < 1)).astype(np.int64)
+    keys = np.lexsort((chamfer[with_contact], touched[with_contact], infeasible[with_contact]))
+    order = with_contact[keys]
+    return Selection(order, chamfer, counts, masks, hold_mask, hold_contacts, touched, free_mask, 'task')

@@ -308,13 +308,96 @@ def trash_can(rng):
     return parts + [box([0.08, 0.05, 0.015], [0, r + 0.025, 0.02], 'press')]
 
 
+def wine_glass(rng):
+    """Wine glass: foot (none), stem to hold, bowl wall to wrap, inside to contain, rim to drink from."""
+    foot_r, stem_h = _u(rng, 0.03, 0.045), _u(rng, 0.05, 0.1)
+    stem_r, bowl_r, bowl_h = _u(rng, 0.003, 0.006), _u(rng, 0.035, 0.05), _u(rng, 0.06, 0.1)
+    wall = _u(rng, 0.002, 0.003)
+    t = np.linspace(0.0, 1.0, 9)
+    radii = stem_r + (bowl_r - stem_r) * np.sin(t * np.pi / 2) ** 0.7
+    outer = np.stack([radii, stem_h + bowl_h * t], axis=-1)
+    inner = np.stack([np.maximum(outer[:, 0] - wall, 1e-3), np.maximum(outer[:, 1], stem_h + wall * 3)],
+                     axis=-1)[::-1]
+    return lathe_parts([
+        (np.array([[0.0, 0.0], [foot_r, 0.0], [foot_r * 0.9, 0.004], [stem_r, 0.008]]), 'none'),
+        (np.array([[stem_r, 0.008], [stem_r, stem_h]]), 'grasp'),
+        (outer, 'wrap_grasp'),
+        (np.array([outer[-1], inner[0]]), 'pourable'),
+        (np.vstack([inner, [[0.0, stem_h + wall * 3]]]), 'contain'),
+    ])
+
+
+def pitcher(rng):
+    """Pitcher or jug: wall to wrap, inside to contain, rim with a lip to pour from, side handle."""
+    r, h = _u(rng, 0.045, 0.075), _u(rng, 0.14, 0.24)
+    parts = _container_shell(rng, r * _u(rng, 0.85, 1.05), r * _u(rng, 0.8, 1.0), h, _u(rng, 0.003, 0.005),
+                             bulge=r * _u(rng, 0.0, 0.25))
+    lip = np.stack([r * np.array([0.75, 1.15, 1.35]), np.zeros(3), h * np.array([0.92, 0.97, 1.02])], axis=-1)
+    parts.append(tube(lip, _u(rng, 0.008, 0.014), 'pourable', sides=8))
+    path = arc([-r, 0.0, h * 0.55], h * _u(rng, 0.25, 0.35), 100, 260, 'xz')
+    return parts + [tube(path, _u(rng, 0.006, 0.01), 'grasp')]
+
+
+def jar(rng):
+    """Jar: body to wrap, screw lid to open, bottom (none)."""
+    r, h = _u(rng, 0.03, 0.06), _u(rng, 0.06, 0.14)
+    lid_h = _u(rng, 0.012, 0.025)
+    return lathe_parts([
+        (np.array([[0.0, 0.0], [r, 0.0]]), 'none'),
+        (np.array([[r, 0.0], [r, h * 0.9], [r * 0.9, h]]), 'wrap_grasp'),
+        (np.array([[r * 1.02, h], [r * 1.02, h + lid_h], [0.0, h + lid_h]]), 'openable'),
+    ])
+
+
+def ladle(rng):
+    """Ladle or spoon: long handle to hold, bowl to scoop (contain); a spoon is a small ladle."""
+    length, bowl_r = _u(rng, 0.14, 0.3), _u(rng, 0.02, 0.045)
+    rise = np.linspace(0.0, length * 0.25, 10) ** 1.5 * 3
+    path = np.stack([np.zeros(10), np.linspace(0.0, length, 10), rise], axis=-1)
+    handle = tube(path, _u(rng, 0.004, 0.007), 'grasp', sides=8)
+    bowl = ellipsoid([bowl_r, bowl_r * _u(rng, 1.0, 1.4), bowl_r * 0.45], [0, -bowl_r * 0.9, 0], 'contain')
+    return [handle, bowl]
+
+
+def spatula(rng):
+    """Spatula or turner: handle to hold, flat blade that supports the food."""
+    handle_l, blade_l, blade_w = _u(rng, 0.12, 0.18), _u(rng, 0.07, 0.11), _u(rng, 0.05, 0.08)
+    return [box([0.018, handle_l, 0.012], [0, handle_l / 2, 0], 'grasp'),
+            box([0.012, 0.03, 0.006], [0, -0.012, 0], 'none'),
+            box([blade_w, blade_l, 0.003], [0, -0.027 - blade_l / 2, -0.004], 'support')]
+
+
+def screwdriver(rng):
+    """Screwdriver: handle to hold, shaft and tip (press into the screw)."""
+    handle_l, shaft_l = _u(rng, 0.08, 0.12), _u(rng, 0.06, 0.15)
+    handle_r, shaft_r = _u(rng, 0.01, 0.018), _u(rng, 0.002, 0.004)
+    return [cylinder(handle_r, handle_l, [0, 0, handle_l / 2], 'grasp'),
+            cylinder(shaft_r, shaft_l, [0, 0, handle_l + shaft_l / 2], 'none'),
+            cylinder(shaft_r * 1.2, 0.008, [0, 0, handle_l + shaft_l + 0.004], 'press')]
+
+
+def saucepan(rng):
+    """Saucepan: deep pot (outside none), inside to contain, rim, long handle, lid to open."""
+    r, h = _u(rng, 0.07, 0.11), _u(rng, 0.07, 0.12)
+    parts = _container_shell(rng, r, r, h, 0.003, outer_label='none')
+    length = _u(rng, 1.2, 1.8) * r
+    path = np.stack([np.linspace(r * 0.95, r + length, 10), np.zeros(10),
+                     h * 0.85 + np.linspace(0, length * 0.15, 10)], axis=-1)
+    parts.append(tube(path, _u(rng, 0.008, 0.012), 'grasp'))
+    if rng.random() < 0.5:
+        lid = np.array([[r * 1.02, h + 0.002], [r * 0.5, h + 0.015], [0.0, h + 0.018]])
+        parts.append(lathe(lid, 'openable'))
+    return parts
+
+
 FAMILIES = {
     'mug': mug, 'cup': cup, 'bowl': bowl, 'vase': vase, 'bottle': bottle, 'spray_bottle': spray_bottle,
     'pan': pan, 'kettle': kettle, 'teapot': lambda rng: kettle(rng, teapot=True), 'knife': knife,
     'scissors': scissors, 'hammer': hammer, 'door_knob': door_knob, 'toothbrush': toothbrush,
     'flashlight': flashlight, 'squeeze_tube': squeeze_tube, 'bag': bag, 'chair': chair, 'table': table,
     'bed': bed, 'laptop': laptop, 'headphones': headphones, 'hat': hat, 'drawer': drawer, 'door': door,
-    'trash_can': trash_can,
+    'trash_can': trash_can, 'wine_glass': wine_glass, 'pitcher': pitcher, 'jar': jar, 'ladle': ladle,
+    'spatula': spatula, 'screwdriver': screwdriver, 'saucepan': saucepan,
 }
 
 
