@@ -1,0 +1,413 @@
+"""Functional benchmark: does the chosen grasp hold what the task says to hold and leave the rest free.
+
+``evaluate_functional`` runs the planning pipeline as library calls (the nodes call the same code):
+sample 64 grasps with the shipped MultiHandDiffuser -> validate them in MuJoCo -> segment the cloud for the
+task text -> select (``task`` and ``paper`` rules on the same candidates), on part-labelled objects that the
+affordance network never trained on: held-out procedural objects (seeds of the evaluation split) and the
+held-out rule-labelled ContactDB meshes. Every object gets a random rotation; the pipeline sees a full
+cloud or one depth-camera view (hidden-point removal + range noise); the judge sees the truth:
+
+* functional success = the chosen grasp is physically valid, it touches the object, at least half of its
+  contact points are on the task's hold parts, and none is on a free part. Contact points are the
+  ground-truth surface points within ``JUDGE_CONTACT_M`` (5 mm, plain distance, so a finger hovering just
+  over the spout counts as blocking it) of the posed hand's surface, sampled densely. At 1 cm a whole-hand
+  grasp of a mug "touched" a third of its surface: that is proximity, not contact;
+* achievable = some valid candidate of the 64 is a functional success (what a perfect selector would get);
+* best-first = the task rule ranks 256 candidates on the cloud before any physics and the first valid one in
+  that order is chosen (validating 8 at a time, at most 64): more candidates for less physics;
+* task-dependent = for two tasks with different hold/free parts on the same candidates, the chosen grasps
+  differ.
+
+Physics: ``mesh`` (default) validates on the true mesh, which isolates the Functional Discriminator;
+``cloud`` validates on the physics node's collision model of the cloud and re-judges the chosen grasp on
+the true mesh (what a robot without a mesh gets).
+"""
+from dataclasses import asdict, dataclass, field
+import json
+from pathlib import Path
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+import torch
+import trimesh
+
+from dexgrasp_affordance.data.procedural import make_object
+from dexgrasp_affordance.data.real import load_contactdb, sample_real
+from dexgrasp_affordance.data.shapes import sample_parts
+from dexgrasp_affordance.data.views import partial_view
+from dexgrasp_affordance.labels import SEEN_LABELS
+from dexgrasp_affordance.segmenter import AffordanceSegmenter
+from dexgrasp_affordance.tasks import load_task_table, Task, TASK_REGION_THRESHOLD
+from dexgrasp_hands.hand_model import HandModel
+from dexgrasp_hands.hand_specs import HAND_NAMES
+from dexgrasp_hands.objects import estimate_normals
+from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+
+JUDGE_CONTACT_M = 0.005       # a ground-truth point this close to the posed hand's surface is in contact
+JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
+DENSE_POINTS = 6000           # ground-truth surface samples per object
+CLOUD_POINTS = 2048           # what the pipeline sees (a full cloud; a single view keeps what is visible)
+MIN_PART_FRACTION = 0.02      # an object affords a task when its hold (and free) parts are at least this
+# Held-out procedural families that afford at least one task beyond pick-up, and the evaluation split's
+# seeds (the affordance network trains on split 0, its training-time validation uses seed 1000).
+PROCEDURAL_FAMILIES = ('mug', 'cup', 'teapot', 'kettle', 'pitcher', 'wine_glass', 'bottle', 'jar', 'knife',
+                       'scissors', 'pan', 'saucepan', 'spray_bottle', 'flashlight', 'ladle', 'hammer')
+REAL_HELD_OUT = ('knife', 'water_bottle', 'flashlight', 'door_knob', 'toothpaste')
+VIEWS = ('full', 'single')
+MODES = ('task', 'paper', 'best_first')   # task / paper rule over 64 validated; task rule best-first over 256
+
+
+@dataclass
+class LabelledObject:
+    """An object as the judge knows it: mesh and dense part-labelled surface points, in one frame."""
+
+    name: str
+    mesh: trimesh.Trimesh
+    points: np.ndarray       # (D, 3) ground-truth surface samples
+    labels: np.ndarray       # (D,) indices into SEEN_LABELS
+
+    def rotated(self, rotation: np.ndarray) -> 'LabelledObject':
+        """Return the same object turned by ``rotation`` (3 x 3) about the origin."""
+        mesh = self.mesh.copy()
+        transform = np.eye(4)
+        transform[:3, :3] = rotation
+        mesh.apply_transform(transform)
+        return LabelledObject(self.name, mesh, (self.points @ rotation.T).astype(np.float32), self.labels)
+
+
+def procedural_object(family: str, index: int, seed: int = 0) -> LabelledObject:
+    """Held-out procedural object ``index`` of ``family`` (the evaluation split's generator)."""
+    rng = np.random.default_rng([seed, 1, 5000 + index, PROCEDURAL_FAMILIES.index(family)])
+    parts = make_object(family, rng)
+    points, labels = sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS)
+    mesh = trimesh.util.concatenate([mesh for mesh, _ in parts])
+    centre = points.mean(axis=0)
+    mesh.apply_translation(-centre)
+    return LabelledObject(f'procedural:{family}:{index}', mesh, points - centre, labels)
+
+
+def real_object(name: str, seed: int = 0) -> LabelledObject:
+    """Return a rule-labelled ContactDB mesh, centred on its surface samples."""
+    points, labels = sample_real(name, DENSE_POINTS, np.random.default_rng([seed, 11]))
+    mesh = load_contactdb(name)
+    centre = points.mean(axis=0)
+    mesh.apply_translation(-centre)
+    return LabelledObject(f'contactdb+{name}', mesh, (points - centre).astype(np.float32), labels)
+
+
+def benchmark_objects(procedural_per_family: int = 1, real: bool = True, seed: int = 0) -> list:
+    """Every object of the benchmark, procedural first."""
+    objects = [procedural_object(family, i, seed) for family in PROCEDURAL_FAMILIES
+               for i in range(procedural_per_family)]
+    return objects + ([real_object(name, seed) for name in REAL_HELD_OUT] if real else [])
+
+
+def afforded_tasks(obj: LabelledObject, tasks: dict) -> list:
+    """Tasks whose hold parts (and free parts, when the task has any) the object has."""
+    fractions = np.bincount(obj.labels, minlength=len(SEEN_LABELS)) / len(obj.labels)
+
+    def share(labels) -> float:
+        return float(sum(fractions[SEEN_LABELS.index(label)] for label in labels))
+
+    return [task for task in tasks.values() if share(task.hold) >= MIN_PART_FRACTION
+            and (not task.free or share(task.free) >= MIN_PART_FRACTION)]
+
+
+def task_text(task: Task) -> str:
+    """Return the words a user would type for a task (its name, spelled out)."""
+    return task.name.replace('_', ' ')
+
+
+def pipeline_cloud(obj: LabelledObject, view: str, rng: np.random.Generator) -> tuple:
+    """(points, camera position or None) of what the pipeline sees: a full cloud or one camera view."""
+    surface, _ = trimesh.sample.sample_surface(obj.mesh, CLOUD_POINTS * 2, seed=rng)
+    surface = surface.astype(np.float32)
+    if view == 'full':
+        return surface[rng.choice(len(surface), CLOUD_POINTS, replace=False)], None
+    seen, _ = partial_view(surface, np.zeros(len(surface), dtype=np.int64), rng)
+    return seen, None
+
+
+@dataclass
+class Judgement:
+    """What the judge says of one chosen grasp."""
+
+    valid: bool
+    contacts: int
+    hold_contacts: int
+    free_contacts: int
+
+    @property
+    def success(self) -> bool:
+        """Valid, touching, mostly on hold parts, nowhere on free parts."""
+        return self.valid and self.contacts > 0 and 2 * self.hold_contacts >= self.contacts \
+            and self.free_contacts == 0
+
+
+def judge(obj: LabelledObject, task: Task, hand_points: np.ndarray, valid: np.ndarray) -> list:
+    """Judge K posed hands (K, M, 3) against the ground-truth parts; one Judgement per hand."""
+    hold = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.hold])
+    free = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.free])
+    tree = cKDTree(obj.points)
+    judgements = []
+    for hand, ok in zip(hand_points, valid):
+        touching = np.zeros(len(obj.points), dtype=bool)
+        for near in tree.query_ball_point(hand, JUDGE_CONTACT_M):
+            touching[near] = True
+        judgements.append(Judgement(bool(ok), int(touching.sum()), int((touching & hold).sum()),
+                                    int((touching & free).sum())))
+    return judgements
+
+
+@dataclass
+class CaseResult:
+    """One (object, hand, view, task): what each rule chose and how the judge saw it."""
+
+    object: str
+    hand: str
+    view: str
+    task: str
+    valid_candidates: int
+    achievable: bool
+    chosen: dict = field(default_factory=dict)     # task / paper / best_first -> candidate index (-1: none)
+    success: dict = field(default_factory=dict)    # mode -> functional success
+    detail: dict = field(default_factory=dict)     # mode -> judgement fields
+    understood: str = ''
+    validated: int = 0                             # candidates best-first validated before its choice
+    seconds: float = 0.0
+    hands: dict = field(default_factory=dict, repr=False)   # mode -> chosen posed hand (M, 3), for renders
+
+    def row(self) -> dict:
+        """Return the JSON-able record (without the hand clouds)."""
+        record = asdict(self)
+        record.pop('hands')
+        return record
+
+
+class _Verdicts:
+    """Physics verdicts of one candidate set, computed on demand (best-first asks for a few) and kept."""
+
+    def __init__(self, bench: 'FunctionalBenchmark', obj: LabelledObject, cloud: np.ndarray, sampled):
+        self.bench, self.obj, self.sampled = bench, obj, sampled
+        n = len(sampled)
+        self.checked = np.zeros(n, dtype=bool)
+        self.valid = np.zeros(n, dtype=bool)          # the pipeline's verdict (mesh or cloud model)
+        self.true_valid = np.zeros(n, dtype=bool)     # on the true mesh
+        self.hands = [None] * n        # refined posed hand clouds (the sampling may give a few points fewer)
+        self.judged = [None] * n
+        self.mesh_target = bench.validator.prepare_object(mesh=obj.mesh)
+        self.target = self.mesh_target if bench.physics == 'mesh' else \
+            bench.validator.prepare_object(cloud=cloud)
+
+    def ensure(self, index) -> None:
+        """Validate the candidates of ``index`` not validated yet."""
+        todo = np.array([i for i in np.atleast_1d(index) if not self.checked[i]], dtype=np.int64)
+        if len(todo) == 0:
+            return
+        grasps = self.sampled.subset(todo)
+        validated, _ = self.bench.validator.validate(grasps, self.target)
+        self.valid[todo] = np.asarray(validated.extras['valid'], dtype=bool)
+        if self.target is self.mesh_target:
+            self.true_valid[todo] = self.valid[todo]
+        else:                                         # the verdict that counts is on the true mesh
+            truth, _ = self.bench.validator.validate(grasps, self.mesh_target)
+            self.true_valid[todo] = np.asarray(truth.extras['valid'], dtype=bool)
+        for i, hand, judged in zip(todo, self.bench.posed(grasps.hand, validated, 512),
+                                   self.bench.posed(grasps.hand, validated, JUDGE_HAND_POINTS)):
+            self.hands[i], self.judged[i] = hand, judged
+        self.checked[todo] = True
+
+    def hands_of(self, index) -> np.ndarray:
+        """(K, M, 3) selector hand clouds of validated candidates."""
+        return np.stack([self.hands[i] for i in index])
+
+    def judged_of(self, index) -> np.ndarray:
+        """(K, M', 3) judge hand clouds of validated candidates."""
+        return np.stack([self.judged[i] for i in index])
+
+
+class FunctionalBenchmark:
+    """The models and the physics, loaded once; ``run_case`` does one (object, hand, view).
+
+    Two validation orders on the same sampled candidates: ``all`` validates the first ``candidates`` and
+    selects among the valid ones (task and paper rules); ``best_first`` ranks all ``best_first_candidates``
+    by the task rule on the cloud before any physics, validates them in that order ``batch`` at a time and
+    takes the first valid one.
+    """
+
+    def __init__(self, physics: str = 'mesh', candidates: int = 64, seed: int = 0, workers: int = 2,
+                 affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
+                 max_validated: int = 64):
+        """Load the sampler, the affordance network and the physics validator."""
+        from dexgrasp_physics.params import PhysicsParams
+        from dexgrasp_physics.validator import PhysicsValidator
+        from dexgrasp_sampler.sampler import GraspSampler
+        self.physics, self.candidates, self.seed = physics, candidates, seed
+        self.best_first_candidates, self.batch = best_first_candidates, batch
+        self.max_validated = max_validated
+        self.sampler = GraspSampler(device='cpu')
+        self.segmenter = AffordanceSegmenter(affordance_checkpoint)
+        self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
+        self.tasks = load_task_table()
+        self.config = SelectionConfig()
+        self._hands = {}
+
+    def close(self):
+        """Stop the physics workers."""
+        self.validator.close()
+
+    def posed(self, hand: str, grasps, points: int) -> np.ndarray:
+        """(K, points, 3) hand surface clouds of a GraspSet (cached hand models)."""
+        key = (hand, points)
+        if key not in self._hands:
+            self._hands[key] = HandModel(hand, n_surface_points=points)
+        model = self._hands[key]
+        with torch.no_grad():
+            return model.surface_cloud(model.config_from_grasp_set(grasps)).points.numpy()
+
+    def run_case(self, obj: LabelledObject, hand: str, view: str, case_seed: int) -> list:
+        """Every afforded task of one (object, hand, view) on one set of candidates."""
+        started = time.perf_counter()
+        rng = np.random.default_rng(case_seed)
+        cloud, _ = pipeline_cloud(obj, view, rng)
+        total = max(self.candidates, self.best_first_candidates)
+        sampled = self.sampler.sample(cloud, hand, total, seed=case_seed).grasps
+        verdicts = _Verdicts(self, obj, cloud, sampled)
+        first = np.arange(self.candidates)
+        verdicts.ensure(first)
+        unvalidated_hands = self.posed(hand, sampled, 512)
+        normals = estimate_normals(cloud)
+        results = []
+        for task in afforded_tasks(obj, self.tasks):
+            segmentation = self.segmenter.segment_task(cloud, task_text(task))
+            everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
+            case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()),
+                              any(j.success for j in everyone), understood=segmentation.task.task.name)
+            for mode in ('task', 'paper'):
+                case.chosen[mode] = self._choose(mode, cloud, normals, segmentation, verdicts.hands_of(first),
+                                                 verdicts.valid[first])
+            case.chosen['best_first'], case.validated = self._best_first(cloud, normals, segmentation,
+                                                                         unvalidated_hands, verdicts)
+            for mode, index in case.chosen.items():
+                judgement = judge(obj, task, verdicts.judged_of([index]), verdicts.true_valid[[index]])[0] \
+                    if index >= 0 else Judgement(False, 0, 0, 0)
+                case.success[mode] = judgement.success
+                case.detail[mode] = asdict(judgement)
+            case.hands = {mode: verdicts.hands[i] for mode, i in case.chosen.items() if i >= 0}
+            results.append(case)
+        elapsed = time.perf_counter() - started
+        for case in results:
+            case.seconds = elapsed / max(len(results), 1)
+        return results
+
+    def _choose(self, mode, cloud, normals, segmentation, hands, valid) -> int:
+        """Return the index (into all candidates) the rule picks among the valid ones, -1 when it cannot."""
+        index = np.flatnonzero(valid)
+        if len(index) == 0:
+            return -1
+        try:
+            selection = self._rank(mode, cloud, normals, segmentation, hands[index])
+        except SelectionError:
+            return -1
+        return int(index[selection.best])
+
+    def _rank(self, mode, cloud, normals, segmentation, hands):
+        if mode == 'paper':
+            return select_functional_grasp(cloud, normals, segmentation.scores, segmentation.threshold, hands,
+                                           SelectionConfig(mode='paper'))
+        return select_task_grasp(cloud, normals, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD,
+                                 hands, self.config)
+
+    def _best_first(self, cloud, normals, segmentation, hands, verdicts) -> tuple:
+        """(chosen index or -1, candidates validated): rank before physics, validate in order, first valid."""
+        try:
+            order = self._rank('task', cloud, normals, segmentation, hands).order
+        except SelectionError:
+            return -1, 0
+        order = order[:self.max_validated]
+        for start in range(0, len(order), self.batch):
+            chunk = order[start:start + self.batch]
+            verdicts.ensure(chunk)
+            for i in chunk:
+                if verdicts.valid[i]:
+                    return int(i), start + len(chunk)
+        return -1, len(order)
+
+
+def case_key(obj_name: str, hand: str, view: str) -> str:
+    """Key of one (object, hand, view) in the results file."""
+    return f'{obj_name}|{hand}|{view}'
+
+
+def load_results(path: Path) -> list:
+    """Read the JSON-lines results written so far (the benchmark resumes from them)."""
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def summarize(rows: list, hands=HAND_NAMES) -> dict:
+    """Functional success (task and paper rules), achievable, per (view, hand), with five-hand means."""
+    table = {}
+    for view in VIEWS:
+        for hand in list(hands) + ['mean']:
+            subset = [r for r in rows if r['view'] == view and (hand == 'mean' or r['hand'] == hand)]
+            if not subset:
+                continue
+            if hand == 'mean':
+                per_hand = [table[(view, h)] for h in hands if (view, h) in table]
+                table[(view, 'mean')] = {key: float(np.mean([p[key] for p in per_hand]))
+                                         for key in MODES + ('achievable', 'cases', 'validated')}
+                continue
+            table[(view, hand)] = {mode: 100.0 * np.mean([r['success'][mode] for r in subset])
+                                   for mode in MODES}
+            table[(view, hand)].update(achievable=100.0 * np.mean([r['achievable'] for r in subset]),
+                                       cases=len(subset),
+                                       validated=float(np.mean([r['validated'] for r in subset])))
+    return table
+
+
+def task_dependence(rows: list, tasks: dict) -> dict:
+    """Per view and rule: how often two tasks with different hold/free parts choose different grasps.
+
+    Pairs are of tasks on the same candidates (same object, hand and view).
+    """
+    out = {}
+    for view in VIEWS:
+        groups = {}
+        for r in rows:
+            if r['view'] == view:
+                groups.setdefault((r['object'], r['hand']), []).append(r)
+        for mode in MODES:
+            differ = pairs = 0
+            for cases in groups.values():
+                for i, a in enumerate(cases):
+                    for b in cases[i + 1:]:
+                        ta, tb = tasks[a['task']], tasks[b['task']]
+                        if (set(ta.hold), set(ta.free)) == (set(tb.hold), set(tb.free)):
+                            continue
+                        if a['chosen'][mode] < 0 or b['chosen'][mode] < 0:
+                            continue
+                        pairs += 1
+                        differ += a['chosen'][mode] != b['chosen'][mode]
+            out[(view, mode)] = (100.0 * differ / pairs if pairs else float('nan'), pairs)
+    return out
+
+
+def per_task(rows: list) -> dict:
+    """Functional success per (task, view) for both rules, pooled over hands and objects."""
+    out = {}
+    for r in rows:
+        entry = out.setdefault((r['task'], r['view']), {mode: [] for mode in MODES + ('achievable',)})
+        for mode in MODES:
+            entry[mode].append(r['success'][mode])
+        entry['achievable'].append(r['achievable'])
+    return {key: {k: 100.0 * np.mean(v) for k, v in value.items()} | {'cases': len(value['task'])}
+            for key, value in out.items()}
+
+
+def random_rotation(seed: int) -> np.ndarray:
+    """Return the object's pose of one case (any orientation: the pipeline must not care)."""
+    return Rotation.random(random_state=seed).as_matrix()

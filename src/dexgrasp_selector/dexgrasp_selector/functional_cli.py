@@ -1,0 +1,179 @@
+"""``evaluate_functional``: the functional benchmark command (tqdm progress, resumable, report + renders).
+
+Usage::
+
+    evaluate_functional --out src/dexgrasp_selector/reports/functional            # full and single views
+    evaluate_functional --out OUT --hands allegro --views full --procedural-per-family 1 --no-real   # quick
+
+Results go to ``OUT/results.jsonl`` one (object, hand, view, task) per line as they come; a rerun skips the
+(object, hand, view) already there, so a killed run resumes. ``OUT/report.md`` has the tables and
+``OUT/renders/*.png`` the chosen grasps of both rules on part-coloured objects.
+"""
+import argparse
+import json
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from dexgrasp_hands.hand_specs import HAND_NAMES
+from .functional import (benchmark_objects, case_key, FunctionalBenchmark, JUDGE_CONTACT_M, load_results,
+                         per_task, random_rotation, summarize, task_dependence, VIEWS)
+
+
+def parse_args(argv=None):
+    """Command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--out', type=Path, default=Path('out/functional'), help='results, report, renders')
+    parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES), choices=HAND_NAMES)
+    parser.add_argument('--views', nargs='+', default=list(VIEWS), choices=VIEWS)
+    parser.add_argument('--physics', choices=('mesh', 'cloud'), default='mesh',
+                        help='validate on the true mesh (default) or on the collision model of the cloud')
+    parser.add_argument('--candidates', type=int, default=64,
+                        help='sampled and all validated (rules task, paper)')
+    parser.add_argument('--best-first-candidates', type=int, default=256,
+                        help='sampled for best-first (ranked before physics, validated in order)')
+    parser.add_argument('--procedural-per-family', type=int, default=1)
+    parser.add_argument('--no-real', action='store_true', help='leave out the held-out ContactDB meshes')
+    parser.add_argument('--objects', nargs='*', default=None,
+                        help='only these object names (substring match)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
+    parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
+    parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    """Run (or resume) the benchmark and write the report."""
+    args = parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    results_path = args.out / 'results.jsonl'
+    rows = load_results(results_path)
+    done = {case_key(r['object'], r['hand'], r['view']) for r in rows}
+    done |= {line.strip() for line in (args.out / 'done.txt').read_text().splitlines()} \
+        if (args.out / 'done.txt').is_file() else set()
+    objects = benchmark_objects(args.procedural_per_family, not args.no_real, args.seed)
+    if args.objects:
+        objects = [o for o in objects if any(name in o.name for name in args.objects)]
+    jobs = [(k, o, hand, view) for k, o in enumerate(objects) for hand in args.hands for view in args.views
+            if case_key(o.name, hand, view) not in done]
+    print(f'{len(objects)} objects, {len(jobs)} (object, hand, view) to run, {len(done)} done before',
+          flush=True)
+    bench = FunctionalBenchmark(args.physics, args.candidates, args.seed, args.workers,
+                                args.affordance_checkpoint, args.best_first_candidates)
+    started = time.time()
+    renders = []
+    try:
+        for k, obj, hand, view in tqdm(jobs, desc='functional', file=sys.stdout, mininterval=10):
+            case_seed = hash_seed(args.seed, obj.name, hand, view)
+            posed = obj.rotated(random_rotation(hash_seed(args.seed, obj.name)))
+            cases = bench.run_case(posed, hand, view, case_seed)
+            with open(results_path, 'a') as handle:
+                for case in cases:
+                    handle.write(json.dumps(case.row()) + '\n')
+            with open(args.out / 'done.txt', 'a') as handle:
+                handle.write(case_key(obj.name, hand, view) + '\n')
+            rows += [case.row() for case in cases]
+            renders += [(posed, case) for case in cases
+                        if case.success.get('task') != case.success.get('paper')]
+    finally:
+        bench.close()
+    print(f'ran {len(jobs)} in {(time.time() - started) / 60:.1f} min', flush=True)
+    write_report(args, rows, bench.tasks, renders[:args.renders])
+    return 0
+
+
+def hash_seed(*parts) -> int:
+    """Return a stable seed from names (Python's hash() changes per process)."""
+    import zlib
+    return zlib.crc32('|'.join(str(p) for p in parts).encode()) & 0x7FFFFFFF
+
+
+def write_report(args, rows: list, tasks: dict, renders: list) -> None:
+    """report.md with the tables; renders of chosen grasps (task vs paper rule)."""
+    table = summarize(rows)
+    lines = ['# Functional benchmark', '',
+             f'`evaluate_functional --out {args.out} --physics {args.physics} --candidates {args.candidates}'
+             f' --best-first-candidates {args.best_first_candidates} --procedural-per-family '
+             f'{args.procedural_per_family}{" --no-real" if args.no_real else ""}`'
+             f' (seed {args.seed}); objects never trained on, randomly rotated; physics judged on the true '
+             'mesh'
+             f'{" (the pipeline validated on the cloud)" if args.physics == "cloud" else ""}.', '',
+             'Functional success: valid, touching, at least half of the contact points (ground-truth '
+             f'surface within {JUDGE_CONTACT_M * 1000:.0f} mm of the posed hand) on hold parts, none on a '
+             'free part. '
+             'Achievable: some valid candidate is a functional success. Percent of (object, task) cases.', '',
+             '| view | hand | cases | task rule, 64 validated | paper rule, 64 validated | '
+             f'achievable in the 64 | task rule best-first of {args.best_first_candidates} | '
+             'validated by best-first |',
+             '|---|---|---:|---:|---:|---:|---:|---:|']
+    for (view, hand), entry in table.items():
+        bold = '**' if hand == 'mean' else ''
+        lines.append(f'| {view} | {bold}{hand}{bold} | {entry["cases"]:.0f} | '
+                     f'{bold}{entry["task"]:.1f}{bold} | {entry["paper"]:.1f} | {entry["achievable"]:.1f} | '
+                     f'{bold}{entry["best_first"]:.1f}{bold} | {entry["validated"]:.1f} |')
+    lines += ['', '## Does the task change the grasp?', '',
+              'Pairs of tasks with different hold/free parts on the same candidates whose chosen grasps '
+              'differ.',
+              '', '| view | rule | differ | pairs |', '|---|---|---:|---:|']
+    for (view, mode), (share, pairs) in task_dependence(rows, tasks).items():
+        lines.append(f'| {view} | {mode} | {share:.1f} % | {pairs} |')
+    lines += ['', '## Per task (all hands and objects)', '',
+              '| task | view | cases | task rule | paper rule | achievable | best-first |',
+              '|---|---|---:|---:|---:|---:|---:|']
+    for (task, view), entry in sorted(per_task(rows).items()):
+        lines.append(f'| {task} | {view} | {entry["cases"]} | {entry["task"]:.1f} | {entry["paper"]:.1f} | '
+                     f'{entry["achievable"]:.1f} | {entry["best_first"]:.1f} |')
+    failures = {}
+    for r in rows:
+        if not r['success']['task']:
+            d = r['detail']['task']
+            reason = 'no valid candidate' if r['chosen']['task'] < 0 else 'touches a free part' \
+                if d['free_contacts'] else 'mostly off the hold parts' if d['contacts'] else 'no contact'
+            failures[reason] = failures.get(reason, 0) + 1
+    lines += ['', '## Why the task rule (64 validated) failed', '', '| reason | cases |', '|---|---:|']
+    lines += [f'| {reason} | {n} |' for reason, n in sorted(failures.items(), key=lambda item: -item[1])]
+    if renders:
+        (args.out / 'renders').mkdir(exist_ok=True)
+        lines += ['', '## Chosen grasps where the rules disagree (green: hold parts, red: free parts)', '']
+        for i, (obj, case) in enumerate(renders):
+            name = f'renders/case_{i}.png'
+            render_case(obj, case, tasks[case.task], args.out / name)
+            lines.append(f'![{case.object} {case.hand} {case.view} {case.task}]({name})')
+    (args.out / 'report.md').write_text('\n'.join(lines) + '\n')
+    print('\n'.join(lines[:12 + len(table)]), flush=True)
+
+
+def render_case(obj, case, task, path: Path) -> None:
+    """Two panels (task rule, paper rule): the object's parts and the chosen hand."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    from dexgrasp_affordance.labels import SEEN_LABELS
+    hold = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.hold])
+    free = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.free])
+    colours = np.where(free[:, None], [[0.85, 0.15, 0.15]], np.where(hold[:, None], [[0.2, 0.7, 0.2]],
+                                                                     [[0.75, 0.75, 0.75]]))
+    figure = plt.figure(figsize=(10, 5))
+    for panel, mode in enumerate(('task', 'paper')):  # the two rules on the same 64 candidates
+        axis = figure.add_subplot(1, 2, panel + 1, projection='3d')
+        axis.scatter(*obj.points.T, s=1, c=colours)
+        if mode in case.hands:
+            axis.scatter(*case.hands[mode].T, s=2, c='tab:blue')
+        verdict = 'success' if case.success[mode] else 'fail'
+        axis.set_title(f'{mode} rule: {verdict}', fontsize=9)
+        centre, radius = obj.points.mean(axis=0), np.ptp(obj.points, axis=0).max() * 0.7
+        for setter, c in zip((axis.set_xlim, axis.set_ylim, axis.set_zlim), centre):
+            setter(c - radius, c + radius)
+        axis.set_axis_off()
+    figure.suptitle(f'{case.object}, {case.hand}, {case.view} cloud, "{case.task}"', fontsize=10)
+    figure.tight_layout()
+    figure.savefig(path, dpi=80)
+    plt.close(figure)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
