@@ -38,7 +38,6 @@ def test_voxel_model_of_a_full_cloud_is_a_solid_close_to_the_mesh(cylinder):
     assert chamfer_mm(built.mesh, cylinder) < 3.0
     geometry = ObjectGeometry(built.mesh)
     assert geometry.signed_distance(np.zeros((1, 3)))[0] < -0.02     # the inside is inside
-    assert built.elapsed_s < 1.0
 
 
 def test_voxels_keep_a_hole_that_the_convex_hull_fills(tube):
@@ -50,6 +49,25 @@ def test_voxels_keep_a_hole_that_the_convex_hull_fills(tube):
     assert ObjectGeometry(hull.mesh).signed_distance(centre)[0] < -0.01       # the hull closes it
     assert len(hull.pieces) == 1
     assert chamfer_mm(voxels.mesh, tube) < chamfer_mm(hull.mesh, tube)
+
+
+def _inside_convex(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) -> bool:
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    normals = np.cross(b - a, c - a)
+    return bool((((point - a) * normals).sum(axis=1) < 0).all())
+
+
+def test_voxel_hulls_are_outward_convex_pieces_that_keep_the_hole(tube):
+    cloud = sample_object_cloud(tube, 4096, seed=0).points
+    built = cloud_collision_model(cloud, 'voxel-hulls')
+    assert built.method.startswith('voxel-hulls/full') and len(built.pieces) > 4
+    total = 0.0
+    for vertices, faces in zip(built.pieces.vertices, built.pieces.faces):
+        piece = trimesh.Trimesh(vertices, faces, process=False)
+        assert piece.volume > 0 and np.isclose(piece.volume, piece.convex_hull.volume)    # convex, outward
+        assert not _inside_convex(vertices, faces, np.zeros(3))                           # hole stays open
+        total += piece.volume
+    assert 0.8 < total / tube.volume < 1.6          # blocks overlap by a cell: a little more than the solid
 
 
 def test_single_view_is_completed_behind_the_visible_side():

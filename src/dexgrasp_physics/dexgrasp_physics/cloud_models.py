@@ -30,17 +30,18 @@ import time
 import numpy as np
 import open3d as o3d
 from scipy import ndimage
-from scipy.spatial import cKDTree
+from scipy.spatial import cKDTree, ConvexHull
 import trimesh
 
 from .collision import ConvexPieces
 from .reconstruction import check_cloud, oriented_normals, reconstruct_mesh, ReconstructionError
 
-COLLISION_MODELS = ('voxels', 'voxels-raw', 'convex-hull', 'poisson')
+COLLISION_MODELS = ('voxels', 'voxel-hulls', 'voxels-raw', 'convex-hull', 'poisson')
 DEFAULT_COLLISION_MODEL = 'poisson'   # what the validator did before; crosscheck_reconstruction chooses
 VOXELS_PER_EXTENT = 28            # grid cells along the object's longest side
 MIN_VOXEL_M, MAX_VOXEL_M = 0.003, 0.008
 OUTLIER_NEIGHBOURS, OUTLIER_STD_RATIO = 16, 2.5
+CHUNK_CELLS = 4                   # voxel-hulls: one convex piece per connected part of a 4 x 4 x 4 block
 
 
 @dataclass
@@ -220,22 +221,64 @@ def _trim_outside(grid: np.ndarray, origin: np.ndarray, voxel_m: float, surface:
     return trimmed
 
 
+_HALF_CORNERS = np.array([[i, j, k] for i in (-0.25, 0.25) for j in (-0.25, 0.25) for k in (-0.25, 0.25)])
+
+
+def _chunk_hulls(grid: np.ndarray, origin: np.ndarray, voxel_m: float, chunk: int = CHUNK_CELLS) -> list:
+    """Return [(vertices, faces)]: the convex hull of each connected part of every chunk^3 block of cells.
+
+    Each filled cell stands for the cube of half its size around its centre (so a wall one cell thick
+    stays a solid slab); blocks overlap by one cell, so neighbouring hulls overlap instead of leaving a
+    groove. The hulls smooth the voxel steps over a block (a sagitta of about 1 mm on a 4 cm radius).
+    """
+    pieces = []
+    for corner in np.ndindex(*(int(np.ceil(n / chunk)) for n in grid.shape)):
+        start = np.array(corner) * chunk
+        block = grid[start[0]:start[0] + chunk + 1, start[1]:start[1] + chunk + 1,
+                     start[2]:start[2] + chunk + 1]
+        if not block.any():
+            continue
+        labels, count = ndimage.label(block, structure=np.ones((3, 3, 3), dtype=bool))
+        for label in range(1, count + 1):
+            cells = np.argwhere(labels == label) + start
+            corners = ((cells[:, None, :] + 0.5 + _HALF_CORNERS[None]).reshape(-1, 3)) * voxel_m + origin
+            pieces.append(_hull(corners))
+    return pieces
+
+
+def _hull(points: np.ndarray) -> tuple:
+    """Return (vertices, outward-wound triangles) of the convex hull of points (qhull, no trimesh)."""
+    hull = ConvexHull(points)
+    used = np.unique(hull.simplices)
+    remap = np.zeros(len(points), dtype=np.int32)
+    remap[used] = np.arange(len(used))
+    faces = remap[hull.simplices]
+    vertices = points[used]
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    flip = (np.cross(b - a, c - a) * hull.equations[:, :3]).sum(axis=1) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    return vertices, faces
+
+
 def voxel_model(points: np.ndarray, voxel_m: float | None = None, lattice: bool = False,
-                surface: tuple | None = None) -> tuple:
+                surface: tuple | None = None, hulls: bool = False) -> tuple:
     """Return (closed surface, ConvexPieces of merged boxes) of the filled occupancy of ``points``.
 
     ``lattice``: the points come from a camera's pixel rays (a single view), see ``_occupancy``.
     ``surface``: (points, outward normals) of the measured surface: the rim is trimmed to it
-    (``_trim_outside``).
+    (``_trim_outside``). ``hulls``: the pieces are block-wise convex hulls (``_chunk_hulls``), not boxes.
     """
     voxel_m = voxel_m or voxel_size_m(points)
     grid, origin = _occupancy(points, voxel_m, lattice)
     if surface is not None:
         grid = _trim_outside(grid, origin, voxel_m, surface)
-    boxes = _boxes(grid)
-    vertices = [_box_vertices(origin + lo * voxel_m, origin + hi * voxel_m) for lo, hi in boxes]
-    pieces = ConvexPieces(vertices, [_BOX_FACES] * len(vertices),
-                          _pieces_hash(points, f'voxels{voxel_m},trimmed={surface is not None}'))
+    key = _pieces_hash(points, f'voxels{voxel_m},trimmed={surface is not None},hulls={hulls}')
+    if hulls:
+        parts = _chunk_hulls(grid, origin, voxel_m)
+        pieces = ConvexPieces([v for v, _ in parts], [f for _, f in parts], key)
+    else:
+        vertices = [_box_vertices(origin + lo * voxel_m, origin + hi * voxel_m) for lo, hi in _boxes(grid)]
+        pieces = ConvexPieces(vertices, [_BOX_FACES] * len(vertices), key)
     return _surface(grid, origin, voxel_m), pieces
 
 
@@ -261,7 +304,8 @@ def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MOD
                               _pieces_hash(solid, 'hull'))
         return CloudModel(hull, pieces, f'convex-hull/{view}', time.perf_counter() - started, len(points))
     # For a single view, normals towards the camera are the seen surface's outward ones.
-    surface = (points, oriented_normals(points, viewpoint)) if model == 'voxels' else None
-    mesh, pieces = voxel_model(solid, voxel_m, lattice=viewpoint is not None, surface=surface)
+    surface = (points, oriented_normals(points, viewpoint)) if model != 'voxels-raw' else None
+    mesh, pieces = voxel_model(solid, voxel_m, lattice=viewpoint is not None, surface=surface,
+                               hulls=model == 'voxel-hulls')
     return CloudModel(mesh, pieces, f'{model}/{view}/{voxel_m * 1000:.1f}mm', time.perf_counter() - started,
                       len(points))
