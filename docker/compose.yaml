@@ -3,7 +3,9 @@
 #   docker build -f docker/Dockerfile -t dexgrasp .
 #   DEXGRASP_ASSETS_HOST=/path/to/assets docker compose -f docker/compose.yaml up
 #   ros2 service call /dexgrasp/plan_functional_grasp dexgrasp_msgs/srv/PlanFunctionalGrasp \
-#       "{affordance: 'pour', hand: 'allegro'}"      # uses the latest cloud on /object_cloud
+#       "{affordance: 'pour', hand: 'allegro'}"      # uses the latest cloud on /dexgrasp/object_cloud
+# Each node runs in namespace /dexgrasp with its executable's name, as the launch file starts it; set
+# DEXGRASP_NAMESPACE to run a second graph (another robot) on the same domain.
 x-node: &node
   image: dexgrasp
   network_mode: host
@@ -19,13 +21,13 @@ x-node: &node
 services:
   sampler:
     <<: *node
-    command: ["ros2", "run", "dexgrasp_sampler", "sampler_node"]
+    command: ["ros2", "run", "dexgrasp_sampler", "sampler_node", "--ros-args", "-r", "__ns:=/${DEXGRASP_NAMESPACE:-dexgrasp}"]
   physics:
     <<: *node
-    command: ["ros2", "run", "dexgrasp_physics", "physics_node"]
+    command: ["ros2", "run", "dexgrasp_physics", "physics_node", "--ros-args", "-r", "__ns:=/${DEXGRASP_NAMESPACE:-dexgrasp}"]
   affordance:
     <<: *node
-    command: ["ros2", "run", "dexgrasp_affordance", "affordance_node"]
+    command: ["ros2", "run", "dexgrasp_affordance", "affordance_node", "--ros-args", "-r", "__ns:=/${DEXGRASP_NAMESPACE:-dexgrasp}"]
   selector:
     <<: *node
-    command: ["ros2", "run", "dexgrasp_selector", "selector_node", "--ros-args", "-p", "cloud_topic:=/object_cloud"]
+    command: ["ros2", "run", "dexgrasp_selector", "selector_node", "--ros-args", "-r", "__ns:=/${DEXGRASP_NAMESPACE:-dexgrasp}"]

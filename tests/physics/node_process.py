@@ -7,6 +7,7 @@ import sys
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / 'src' / 'dexgrasp_physics'
+NAMESPACE = '/dexgrasp'        # as the launch file puts it
 INSTALLED_NODE = ROOT / 'install' / 'dexgrasp_physics' / 'lib' / 'dexgrasp_physics' / 'physics_node'
 
 
@@ -18,7 +19,7 @@ def physics_node_process(domain_id: str, cache_dir):
     # Where `ros2 run` looks; the source module when the package has not been built yet.
     command = [str(INSTALLED_NODE)] if INSTALLED_NODE.exists() else [sys.executable, '-m',
                                                                      'dexgrasp_physics.physics_node']
-    command += ['--ros-args', '-p', 'workers:=1', '-p', f'cache_dir:={cache_dir}']
+    command += ['--ros-args', '-r', f'__ns:={NAMESPACE}', '-p', 'workers:=1', '-p', f'cache_dir:={cache_dir}']
     server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         yield server

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from node_process import physics_node_process
+from node_process import NAMESPACE, physics_node_process
 
 DOMAIN_ID = '54'
 WAIT_S = 90.0
@@ -26,18 +26,19 @@ class TopicClient:
         from std_msgs.msg import String
         from dexgrasp_msgs.msg import GraspArray
         from dexgrasp_physics.physics_node import CANDIDATES_TOPIC, CLOUD_TOPIC, VALIDATED_TOPIC
-        self.node = rclpy.create_node('physics_topic_test_client')
+        # In the node's namespace, so the node's relative topic names mean the same here.
+        self.node = rclpy.create_node('physics_topic_test_client', namespace=NAMESPACE)
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.cloud = self.node.create_publisher(PointCloud2, CLOUD_TOPIC, qos_profile_sensor_data)
         self.candidates = self.node.create_publisher(GraspArray, CANDIDATES_TOPIC, reliable)
         self.validated, self.logs, self.status = [], [], []
         self.node.create_subscription(GraspArray, VALIDATED_TOPIC, self.validated.append, reliable)
-        self.node.create_subscription(String, '/physics_node/status', lambda m: self.status.append(m.data),
-                                      reliable)
+        self.node.create_subscription(String, f'{NAMESPACE}/physics_node/status',
+                                      lambda m: self.status.append(m.data), reliable)
         self.node.create_subscription(Log, '/rosout', self._on_log, QoSProfile(depth=100))
 
     def _on_log(self, msg) -> None:
-        if msg.name == 'physics_node':
+        if msg.name == f'{NAMESPACE[1:]}.physics_node':
             self.logs.append(msg.msg)
 
     def spin_until(self, done, timeout_s=WAIT_S) -> bool:

@@ -20,7 +20,8 @@ def node_client(trained):
     if not EXECUTABLE.exists():
         pytest.fail(f'{EXECUTABLE} missing: colcon build --packages-select dexgrasp_sampler first')
     env = dict(os.environ, ROS_DOMAIN_ID=DOMAIN_ID, OMP_NUM_THREADS='1')
-    process = subprocess.Popen([str(EXECUTABLE), '--ros-args', '-p', f'checkpoint:={trained["final"]}',
+    process = subprocess.Popen([str(EXECUTABLE), '--ros-args', '-r', '__ns:=/dexgrasp',
+                                '-p', f'checkpoint:={trained["final"]}',
                                 '-p', 'hand:=barrett', '-p', 'steps:=4'], env=env, stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
     os.environ['ROS_DOMAIN_ID'] = DOMAIN_ID
@@ -104,7 +105,7 @@ def _set_parameters(node, **values):
     import rclpy
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
-    client = node.create_client(SetParameters, '/dexgrasp_sampler/set_parameters')
+    client = node.create_client(SetParameters, '/dexgrasp/sampler_node/set_parameters')
     try:
         assert client.wait_for_service(timeout_sec=20), 'no parameter service on sampler_node'
         request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()
@@ -121,7 +122,7 @@ def _get_parameters(node, *names):
     import rclpy
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
-    client = node.create_client(GetParameters, '/dexgrasp_sampler/get_parameters')
+    client = node.create_client(GetParameters, '/dexgrasp/sampler_node/get_parameters')
     try:
         assert client.wait_for_service(timeout_sec=20)
         future = client.call_async(GetParameters.Request(names=list(names)))

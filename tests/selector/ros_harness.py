@@ -14,11 +14,9 @@ class NodeProcess:
     """One installed node (``lib/<package>/<executable>``) running in its own process group."""
 
     def __init__(self, package: str, executable: str, domain_id: int, parameters: dict | None = None,
-                 log_path=None):
-        arguments = [str(node_executable(package, executable))]
-        if parameters:
-            arguments += ['--ros-args'] + [a for name, value in parameters.items()
-                                           for a in ('-p', f'{name}:={value}')]
+                 log_path=None, namespace: str = '/dexgrasp'):
+        arguments = [str(node_executable(package, executable)), '--ros-args', '-r', f'__ns:={namespace}']
+        arguments += [a for name, value in (parameters or {}).items() for a in ('-p', f'{name}:={value}')]
         self.log = open(log_path, 'w') if log_path else subprocess.DEVNULL
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
         self.process = subprocess.Popen(arguments, env=env, stdout=self.log, stderr=subprocess.STDOUT,

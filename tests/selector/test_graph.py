@@ -90,7 +90,7 @@ def test_two_concurrent_plans_are_both_answered_unmixed(graph, mug_points):
 
 
 def _set_selector_parameter(client, name: str, value: float) -> None:
-    setter = client.node.create_client(SetParameters, '/selector_node/set_parameters')
+    setter = client.node.create_client(SetParameters, '/dexgrasp/selector_node/set_parameters')
     parameter = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                                           double_value=value))
     future = setter.call_async(SetParameters.Request(parameters=[parameter]))
@@ -130,13 +130,11 @@ def test_bag_replay_answers_every_request_and_records_to_a_bag(graph, tmp_path):
     best, statuses = [], []
     result_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
-    client.node.create_subscription(Grasp, '/selector_node/best_grasp', best.append, result_qos)
-    client.node.create_subscription(String, '/selector_node/status', statuses.append, result_qos)
+    client.node.create_subscription(Grasp, '/dexgrasp/selector_node/best_grasp', best.append, result_qos)
+    client.node.create_subscription(String, '/dexgrasp/selector_node/status', statuses.append, result_qos)
     bag = Path(example_cloud_path()).parent / 'inputs_bag'
     texts = [m.data for topic, m, _ in bags.read_bag(bag) if topic == bags.EXAMPLE_TEXT_TOPIC]
-    replayer = threading.Thread(target=bags.replay, args=(client.node, bag, 1.0),
-                                kwargs={'qos_for': lambda t: qos_profile_sensor_data
-                                        if t == bags.EXAMPLE_CLOUD_TOPIC else 10})
+    replayer = threading.Thread(target=bags.replay, args=(client.node, bag, 1.0))
     replayer.start()
     assert client.spin_until(lambda: len(statuses) >= len(texts) and not replayer.is_alive(), 600.0), \
         f'{len(statuses)} answers for {len(texts)} requests'
@@ -145,8 +143,8 @@ def test_bag_replay_answers_every_request_and_records_to_a_bag(graph, tmp_path):
     assert succeeded, f'no bag request succeeded: {[s.data for s in statuses]}'
     assert client.spin_until(lambda: len(best) >= len(succeeded), 20.0)
     assert all(grasp.pose.header.frame_id == 'mug_camera' for grasp in best)
-    records = [('/selector_node/best_grasp', g, i) for i, g in enumerate(best)]
-    records += [('/selector_node/status', m, 100 + i) for i, m in enumerate(statuses)]
+    records = [('/dexgrasp/selector_node/best_grasp', g, i) for i, g in enumerate(best)]
+    records += [('/dexgrasp/selector_node/status', m, 100 + i) for i, m in enumerate(statuses)]
     out = bags.write_bag(tmp_path / 'outputs', records)
     back = [m for _, m, _ in bags.read_bag(out)]
     assert back == best + statuses
@@ -154,9 +152,9 @@ def test_bag_replay_answers_every_request_and_records_to_a_bag(graph, tmp_path):
 
 def test_empty_request_cloud_uses_the_latest_camera_cloud(graph, mug_points):
     client, _, _ = graph
-    camera = client.node.create_publisher(PointCloud2, '/object_cloud', qos_profile_sensor_data)
+    camera = client.node.create_publisher(PointCloud2, '/dexgrasp/object_cloud', qos_profile_sensor_data)
     markers = []
-    client.node.create_subscription(MarkerArray, '/selector_node/markers', markers.append, 10)
+    client.node.create_subscription(MarkerArray, '/dexgrasp/selector_node/markers', markers.append, 10)
     cloud = xyz_to_cloud(mug_points, Header(frame_id='head_camera'))
     assert client.spin_until(lambda: camera.get_subscription_count() > 0, 20.0)
     for _ in range(5):                       # best-effort: send a few, as a camera would

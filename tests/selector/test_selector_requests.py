@@ -56,7 +56,7 @@ def test_cloud_without_z_field_is_named(selector):
 def test_empty_cloud_without_a_camera_says_so(selector):
     response = _plan(selector, cloud=_cloud(np.zeros((0, 3))))
     assert not response.success
-    assert 'empty cloud and nothing has arrived on object_cloud' in response.message
+    assert 'empty cloud and nothing has arrived on /dexgrasp/object_cloud' in response.message
 
 
 def test_missing_peer_names_the_stage(selector):

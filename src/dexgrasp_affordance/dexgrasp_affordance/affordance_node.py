@@ -1,24 +1,27 @@
 """ROS 2 node: open-vocabulary affordance segmentation of object clouds.
 
-Service ``dexgrasp/segment_affordance`` (dexgrasp_msgs/SegmentAffordance): a cloud and a text in,
+Names are relative to the node's namespace (the launch file puts it in ``/dexgrasp``).
+Service ``segment_affordance`` (dexgrasp_msgs/SegmentAffordance): a cloud and a text in,
 an AffordanceMap (x, y, z, score) out, stamped in the request cloud's frame.
 
-Topic mode: ``dexgrasp/affordance/cloud`` (sensor_msgs/PointCloud2, sensor-data QoS) is segmented
-for the last text received on ``dexgrasp/affordance/text`` (std_msgs/String, reliable, latched)
-and the map goes out on ``dexgrasp/affordance/map`` (reliable).
+Topic mode: clouds on the ``cloud_topic`` parameter (default ``object_cloud``, the camera cloud every node
+shares; sensor-data QoS) are segmented for the last text received on ``~/text`` (std_msgs/String, reliable,
+latched) and the map goes out on ``~/map`` (reliable, depth 1, transient local); every outcome on
+``~/status``.
 
 The node only converts messages and calls ``AffordanceSegmenter``; bad input is answered with
-success=false (service) or a warning (topics) and the node keeps serving.
+success=false (service) or a warning (topics) and the node keeps serving. A bad parameter at start-up ends
+the process with one line naming it (``dexgrasp_hands.ros_node``).
 """
+import sys
 import threading
 
-import rclpy
 from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz, xyz_to_cloud
+from dexgrasp_hands.ros_node import run_node, StartupParameterError
 from dexgrasp_msgs.msg import AffordanceMap
 from dexgrasp_msgs.srv import SegmentAffordance
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
@@ -27,6 +30,14 @@ from std_msgs.msg import String
 from .segmenter import TEXT_MODES, AffordanceSegmenter, SegmentationError
 
 CLOUD_CHECK = CloudCheck()      # the limits every node shares (dexgrasp_hands.cloud_msgs)
+NODE_NAME = 'affordance_node'
+SERVICE = 'segment_affordance'
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
+TEXT_TOPIC = '~/text'
+MAP_TOPIC = '~/map'
+STATUS_TOPIC = '~/status'
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class TextRefused(ValueError):
@@ -38,26 +49,37 @@ class AffordanceNode(Node):
 
     def __init__(self):
         """Declare parameters, load the checkpoint, open the service and the topics."""
-        super().__init__('affordance_node')
+        super().__init__(NODE_NAME)
         self._declare_parameters()
         self._lock = threading.Lock()  # one inference at a time; parameter swaps wait for it
-        self.segmenter = self._load_segmenter(self.get_parameter('checkpoint').value,
-                                              self.get_parameter('device').value,
-                                              self.get_parameter('cloud_size').value)
+        for name in ('device', 'text_mode'):   # start-up values go through the check of a later param set
+            refusal = self._refusal({name: self.get_parameter(name).value})
+            if refusal:
+                raise StartupParameterError(name, refusal)
+        try:
+            self.segmenter = self._load_segmenter(self.get_parameter('checkpoint').value,
+                                                  self.get_parameter('device').value,
+                                                  self.get_parameter('cloud_size').value)
+        except Exception as error:
+            checkpoint = self.get_parameter('checkpoint').value
+            raise StartupParameterError('checkpoint', f'cannot load {checkpoint!r}: {error}') from error
         self.add_on_set_parameters_callback(self._on_set_parameters)
         work = MutuallyExclusiveCallbackGroup()
-        self.create_service(SegmentAffordance, 'dexgrasp/segment_affordance', self._on_segment,
-                            callback_group=work)
+        self._service = self.create_service(SegmentAffordance, SERVICE, self._on_segment, callback_group=work)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(String, 'dexgrasp/affordance/text', self._on_text, latched)
-        self.create_subscription(PointCloud2, 'dexgrasp/affordance/cloud', self._on_cloud,
-                                 qos_profile_sensor_data, callback_group=work)
-        results = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.map_publisher = self.create_publisher(AffordanceMap, 'dexgrasp/affordance/map', results)
+        self._text_subscription = self.create_subscription(String, TEXT_TOPIC, self._on_text, latched)
+        self._cloud_subscription = self.create_subscription(
+            PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud, qos_profile_sensor_data,
+            callback_group=work)
+        self.map_publisher = self.create_publisher(AffordanceMap, MAP_TOPIC, RESULT_QOS)
+        self._status = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
         self.topic_text = ''
-        self.get_logger().info(f'serving dexgrasp/segment_affordance with {self.segmenter.checkpoint} '
-                               f'on {self.segmenter.device}, {self.segmenter.cloud_size} points')
+        self.get_logger().info(f'serving {self.resolve_service_name(self._service.srv_name)} with '
+                               f'{self.segmenter.checkpoint} on {self.segmenter.device}, '
+                               f'{self.segmenter.cloud_size} points; topic mode '
+                               f'{self._cloud_subscription.topic_name} + {self._text_subscription.topic_name}'
+                               f' -> {self.map_publisher.topic_name} (outcomes on {self._status.topic_name})')
 
     def _declare_parameters(self):
         self.declare_parameter('checkpoint', '', ParameterDescriptor(
@@ -76,23 +98,32 @@ class AffordanceNode(Node):
         self.declare_parameter('min_text_similarity', 0.35, ParameterDescriptor(
             description='texts whose best cosine similarity to a trained affordance is lower are refused',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)]))
+        self.declare_parameter('cloud_topic', CLOUD_TOPIC, ParameterDescriptor(
+            description='object cloud input of topic mode (SensorDataQoS); relative names resolve in the '
+                        'node namespace; read at start', read_only=True))
 
     def _load_segmenter(self, checkpoint: str, device: str, cloud_size: int) -> AffordanceSegmenter:
         return AffordanceSegmenter(checkpoint or None, device=device, cloud_size=cloud_size)
 
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
-        values = {p.name: p.value for p in parameters}
+    def _refusal(self, values: dict) -> str | None:
+        """Why these new values of device/text_mode are refused (saying what is accepted), or None."""
         device = values.get('device', self.get_parameter('device').value)
         if not (device == 'cpu' or device == 'cuda' or device.startswith('cuda:')):
-            return SetParametersResult(successful=False,
-                                       reason=f"device {device!r}: expected 'cpu', 'cuda' or 'cuda:N'")
+            return f"device {device!r}: expected 'cpu', 'cuda' or 'cuda:N'"
         if device.startswith('cuda'):
             import torch
             if not torch.cuda.is_available():
-                return SetParametersResult(successful=False, reason=f'device {device!r}: no CUDA GPU visible')
+                return f'device {device!r}: no CUDA GPU visible; expected cpu'
         if values.get('text_mode', TEXT_MODES[0]) not in TEXT_MODES:
-            reason = f"text_mode {values['text_mode']!r}: expected one of {TEXT_MODES}"
-            return SetParametersResult(successful=False, reason=reason)
+            return f"text_mode {values['text_mode']!r}: expected one of {TEXT_MODES}"
+        return None
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        values = {p.name: p.value for p in parameters}
+        device = values.get('device', self.get_parameter('device').value)
+        refusal = self._refusal(values)
+        if refusal:
+            return SetParametersResult(successful=False, reason=refusal)
         if not {'checkpoint', 'device', 'cloud_size'} & values.keys():
             return SetParametersResult(successful=True)
         checkpoint = values.get('checkpoint', self.get_parameter('checkpoint').value)
@@ -153,39 +184,33 @@ class AffordanceNode(Node):
 
     def _on_text(self, message: String):
         self.topic_text = message.data
-        self.get_logger().info(f'topic mode: segmenting clouds for {message.data!r}')
+        self.get_logger().info(f'topic mode: segmenting clouds on {self._cloud_subscription.topic_name} '
+                               f'for {message.data!r}')
 
     def _on_cloud(self, cloud: PointCloud2):
         if not self.topic_text.strip():
-            self.get_logger().warning('cloud received but no text yet on dexgrasp/affordance/text',
+            self.get_logger().warning(f'cloud received on {self._cloud_subscription.topic_name} but no text '
+                                      f'yet on {self._text_subscription.topic_name}',
                                       throttle_duration_sec=5.0)
             return
         try:
-            affordance_map, _ = self._affordance_map(cloud, self.topic_text)
+            affordance_map, note = self._affordance_map(cloud, self.topic_text)
         except (CloudError, SegmentationError, TextRefused) as error:
             self.get_logger().warning(f'cloud skipped: {error}', throttle_duration_sec=2.0)
+            self._status.publish(String(data=f'{self.topic_text!r} refused: {error}'))
             return
         except Exception as error:  # keep serving the next cloud
-            self.get_logger().error(f'cloud skipped: internal error: {type(error).__name__}: {error}')
+            text = f'cloud skipped: internal error: {type(error).__name__}: {error}'
+            self.get_logger().error(text)
+            self._status.publish(String(data=f'{self.topic_text!r} refused: {text}'))
             return
         self.map_publisher.publish(affordance_map)
+        self._status.publish(String(data=f'{self.topic_text!r}: {note}'))
 
 
 def main(args=None):
-    """Run the node until Ctrl-C or shutdown (ros2/demos pattern)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = AffordanceNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the node until SIGINT/SIGTERM (see dexgrasp_hands.ros_node for start-up and shutdown)."""
+    sys.exit(run_node(AffordanceNode, num_threads=2, args=args))
 
 
 if __name__ == '__main__':

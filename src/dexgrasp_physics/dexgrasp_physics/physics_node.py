@@ -1,21 +1,23 @@
 """physics_node: the Physics Discriminator over ROS 2 -- a thin node over PhysicsValidator.
 
-Service ``/dexgrasp/validate_grasps`` (dexgrasp_msgs/ValidateGrasps), and a topic mode: the latest object
-cloud from ``/dexgrasp/object_cloud`` (PointCloud2) is used to validate every GraspArray arriving on
-``/dexgrasp/grasp_candidates``; the result goes to ``/dexgrasp/validated_grasps`` (valid ones flagged,
-quality filled). Bad input is answered with success=false and a message; in topic mode the outcome of every
-batch, refusals included, goes to ``~/status`` (String, naming the request id) and a refusal also to /rosout.
-The node keeps serving.
+Names are relative to the node's namespace (the launch file puts it in ``/dexgrasp``). Service
+``validate_grasps`` (dexgrasp_msgs/ValidateGrasps), and a topic mode: the latest object cloud from the
+``cloud_topic`` parameter (default ``object_cloud``, PointCloud2) is used to validate every GraspArray
+arriving on ``grasp_candidates``; the result goes to ``validated_grasps`` (valid ones flagged, quality
+filled; depth 1, transient local). Bad input is answered with success=false and a message; in topic mode
+the outcome of every batch, refusals included, goes to ``~/status`` (String, naming the request id) and a
+refusal also to /rosout.
+The node keeps serving. A bad parameter at start-up ends the process with one line naming it; SIGINT/SIGTERM
+stop it and its worker processes cleanly (``dexgrasp_hands.ros_node``).
 """
+import sys
 import time
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 import torch
@@ -24,6 +26,7 @@ import trimesh
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
+from dexgrasp_hands.ros_node import run_node, StartupParameterError
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import ValidateGrasps
 
@@ -33,11 +36,14 @@ from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
 from .reconstruction import ReconstructionError
 from .validator import GraspInputError, PhysicsValidator
 
-SERVICE = '/dexgrasp/validate_grasps'
-CLOUD_TOPIC = '/dexgrasp/object_cloud'
-CANDIDATES_TOPIC = '/dexgrasp/grasp_candidates'
-VALIDATED_TOPIC = '/dexgrasp/validated_grasps'
+NODE_NAME = 'physics_node'
+SERVICE = 'validate_grasps'
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
+CANDIDATES_TOPIC = 'grasp_candidates'
+VALIDATED_TOPIC = 'validated_grasps'
 STATUS_TOPIC = '~/status'
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
 
@@ -62,7 +68,8 @@ class PhysicsNode(Node):
 
     def __init__(self):
         """Declare the parameters, build the validator, open the service and topics."""
-        super().__init__('physics_node')
+        super().__init__(NODE_NAME)
+        self._defaults = {}
         self._declare('protocol', 'paper', 'test acceleration: paper (0.5 m/s^2) or strict (9.81 m/s^2)')
         self._declare('threshold_m', 0.02, 'the grasp fails if the object moves more than this (m)')
         self._declare('refinement', True, 'contact-aware refinement before the test (paper Sec. 3.3)')
@@ -74,20 +81,29 @@ class PhysicsNode(Node):
                       f'model: {", ".join(COLLISION_MODELS)} (dexgrasp_physics README)')
         self._declare('single_view', False, 'the cloud is one depth view in its camera frame: the frame '
                       'origin is the viewpoint and the unseen side is completed')
+        self.declare_parameter('cloud_topic', CLOUD_TOPIC, ParameterDescriptor(
+            description='object cloud input of topic mode (SensorDataQoS); relative names resolve in the '
+                        'node namespace; read at start', type=ParameterType.PARAMETER_STRING, read_only=True))
+        for name, value in self._current().items():      # each start-up value alone: a refusal names it
+            refusal = self._refusal({**self._defaults, name: value})
+            if refusal:
+                raise StartupParameterError(name, refusal)
         self._validator = self._make_validator(self._current())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         work = MutuallyExclusiveCallbackGroup()        # one validation at a time: they share the workers
         self._service = self.create_service(ValidateGrasps, SERVICE, self._on_validate, callback_group=work)
         self._latest_cloud = None
-        self.create_subscription(PointCloud2, CLOUD_TOPIC, self._on_cloud, qos_profile_sensor_data,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+        self._cloud_subscription = self.create_subscription(
+            PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud, qos_profile_sensor_data,
+            callback_group=MutuallyExclusiveCallbackGroup())
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(GraspArray, CANDIDATES_TOPIC, self._on_candidates, reliable,
-                                 callback_group=work)
-        self._publisher = self.create_publisher(GraspArray, VALIDATED_TOPIC, reliable)
-        self._status = self.create_publisher(String, STATUS_TOPIC, reliable)
-        self.get_logger().info(f'serving {SERVICE}; topics {CLOUD_TOPIC} + {CANDIDATES_TOPIC} -> '
-                               f'{VALIDATED_TOPIC} (outcomes on {self._status.topic_name}); '
+        candidates = self.create_subscription(GraspArray, CANDIDATES_TOPIC, self._on_candidates, reliable,
+                                              callback_group=work)
+        self._publisher = self.create_publisher(GraspArray, VALIDATED_TOPIC, RESULT_QOS)
+        self._status = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
+        self.get_logger().info(f'serving {self.resolve_service_name(self._service.srv_name)}; topics '
+                               f'{self._cloud_subscription.topic_name} + {candidates.topic_name} -> '
+                               f'{self._publisher.topic_name} (outcomes on {self._status.topic_name}); '
                                f'{self._validator.params.protocol_tag}, '
                                f'{self._validator.pool.workers} workers')
 
@@ -96,6 +112,7 @@ class PhysicsNode(Node):
         types = {str: ParameterType.PARAMETER_STRING, float: ParameterType.PARAMETER_DOUBLE,
                  bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER}
         descriptor = ParameterDescriptor(description=description, type=types[type(default)])
+        self._defaults[name] = default
         self.declare_parameter(name, default, descriptor)
 
     def _current(self, overrides=None) -> dict:
@@ -119,17 +136,24 @@ class PhysicsNode(Node):
         return PhysicsValidator(self._params(values), workers=workers, cache_dir=values['cache_dir'] or None,
                                 collision_model=values['collision_model'])
 
+    def _refusal(self, values: dict) -> str | None:
+        """Why these parameter values are refused (saying what is accepted), or None."""
+        if values['protocol'] not in PROTOCOL_ACCELERATION:
+            return f'protocol {values["protocol"]!r}; expected one of {sorted(PROTOCOL_ACCELERATION)}'
+        if int(values['workers']) < 0:
+            return f'workers {values["workers"]}; expected >= 0'
+        try:
+            self._params(values)
+        except ParameterError as error:
+            return str(error)
+        return None
+
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         values = self._current({p.name: p.value for p in parameters})
-        if values['protocol'] not in PROTOCOL_ACCELERATION:
-            return SetParametersResult(successful=False, reason=f'protocol {values["protocol"]!r}; expected '
-                                       f'one of {sorted(PROTOCOL_ACCELERATION)}')
-        if int(values['workers']) < 0:
-            return SetParametersResult(successful=False, reason=f'workers {values["workers"]}; expected >= 0')
-        try:
-            params = self._params(values)
-        except ParameterError as error:
-            return SetParametersResult(successful=False, reason=str(error))
+        refusal = self._refusal(values)
+        if refusal:
+            return SetParametersResult(successful=False, reason=refusal)
+        params = self._params(values)
         if any(p.name in ('workers', 'cache_dir') for p in parameters):
             self._validator.close()
             self._validator = self._make_validator(values)
@@ -143,7 +167,7 @@ class PhysicsNode(Node):
         has_cloud = cloud_msg is not None and cloud_msg.width * cloud_msg.height > 0
         if mesh is None or has_cloud:
             if cloud_msg is None:
-                raise BadRequest(f'no object cloud received on {CLOUD_TOPIC} yet')
+                raise BadRequest(f'no object cloud received on {self._cloud_subscription.topic_name} yet')
             if cloud_msg.header.frame_id and frame_id and cloud_msg.header.frame_id != frame_id:
                 raise BadRequest(f'cloud is in frame {cloud_msg.header.frame_id!r}, grasps in {frame_id!r}; '
                                  'send both in the same frame')
@@ -204,19 +228,8 @@ class PhysicsNode(Node):
 
 
 def main(args=None):
-    """Run the node until interrupted."""
-    rclpy.init(args=args)
-    node = PhysicsNode()
-    executor = MultiThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node._validator.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    """Run the node until SIGINT/SIGTERM; the worker pool is closed before the node is destroyed."""
+    sys.exit(run_node(PhysicsNode, close=lambda node: node._validator.close(), args=args))
 
 
 if __name__ == '__main__':

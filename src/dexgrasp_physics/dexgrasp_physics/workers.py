@@ -9,6 +9,8 @@ from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import os
 import signal
+import threading
+import time
 
 import numpy as np
 
@@ -20,6 +22,7 @@ from .simulate import run_acceleration_test
 _SCENES = {}          # per process: (hand, mesh hash, model settings) -> GraspScene
 MAX_CACHED_SCENES = 32
 CHUNKS_PER_WORKER = 4
+PARENT_POLL_S = 0.2
 
 
 def _scene(hand: str, joint_names: tuple, pieces: ConvexPieces, params: PhysicsParams) -> GraspScene:
@@ -43,7 +46,17 @@ def _quiet_worker() -> None:
     # One MuJoCo thread per process is the point; keep BLAS/torch from spawning more.
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     # Ctrl-C (or SIGINT to the node's process group) is the node's to handle; the node then closes the pool.
+    # The worker was started with SIGINT blocked (see SimulationPool.submit), so none landed in its imports.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    # A worker never outlives the process that started it, even one killed with SIGKILL (no close() then).
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name='watch-parent', daemon=True).start()
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(0)
 
 
 class PendingOutcomes:
@@ -83,12 +96,31 @@ class SimulationPool:
         # A holding grasp costs the full 6 x 60 control steps, a dropped one a fraction of it: several small
         # chunks per worker keep both busy to the end (a chunk costs ~1 ms to send; scenes stay cached).
         bounds = np.linspace(0, n, min(n, self.workers * CHUNKS_PER_WORKER) + 1).astype(int)
-        return PendingOutcomes([self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces,
-                                                      params, configs[a:b], targets[a:b], record)
-                                for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
+        # submit() starts the worker processes (on demand): they inherit this thread's blocked SIGINT, so a
+        # Ctrl-C while a worker is still importing cannot end it with a KeyboardInterrupt traceback.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            return PendingOutcomes([self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces,
+                                                          params, configs[a:b], targets[a:b], record)
+                                    for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
-    def close(self) -> None:
-        """Stop the worker processes."""
-        if self._executor is not None:
-            self._executor.shutdown(cancel_futures=True)
-            self._executor = None
+    def close(self, grace_s: float = 0.5) -> None:
+        """Stop the workers: pending chunks are cancelled, a worker still alive after ``grace_s`` ends.
+
+        An idle worker's own exit (interpreter finalization with torch and MuJoCo loaded) takes seconds on a
+        busy machine; its state is only a cache, so it is not waited for beyond ``grace_s``.
+        """
+        if self._executor is None:
+            return
+        processes = list((getattr(self._executor, '_processes', None) or {}).values())
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + grace_s
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(1.0)
+        self._executor = None

@@ -1,32 +1,39 @@
 """sampler_node: MultiHandDiffuser behind the ``SampleGrasps`` service and a topic mode.
 
-Service ``/dexgrasp/sample_grasps`` (dexgrasp_msgs/SampleGrasps). Topic mode: object clouds on
-``/dexgrasp/object_cloud`` (sensor QoS) -> GraspArray on ``/dexgrasp/sampled_grasps`` (reliable). Grasps
-come back in the cloud's frame, stamped with its header. Bad requests get ``success = false`` and a message;
-the node keeps serving.
+Names are relative to the node's namespace (``ros2 launch dexgrasp_selector dexgrasp.launch.py`` puts it in
+``/dexgrasp``). Service ``sample_grasps`` (dexgrasp_msgs/SampleGrasps). Topic mode: object clouds on the
+``cloud_topic`` parameter (default ``object_cloud``, sensor QoS) -> GraspArray on ``sampled_grasps``
+(reliable, depth 1, transient local), every outcome on ``~/status``. Grasps come back in the cloud's frame,
+stamped with its header. Bad requests get ``success = false`` and a message; the node keeps serving. A bad
+parameter at start-up ends the process with one line naming it (``dexgrasp_hands.ros_node``).
 """
+import sys
 import time
 
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
+from dexgrasp_hands.ros_node import check_startup_parameters, run_node, StartupParameterError
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import SampleGrasps
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
 
 from .policy import SAMPLER_KINDS
 from .sampler import default_checkpoint, GraspSampler, MAX_GRASPS, SampleRequestError
 
-SERVICE = '/dexgrasp/sample_grasps'
-CLOUD_TOPIC = '/dexgrasp/object_cloud'
-GRASPS_TOPIC = '/dexgrasp/sampled_grasps'
+NODE_NAME = 'sampler_node'
+SERVICE = 'sample_grasps'
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
+GRASPS_TOPIC = 'sampled_grasps'
+STATUS_TOPIC = '~/status'
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _descriptor(text: str, kind: int, read_only: bool = False) -> ParameterDescriptor:
@@ -38,7 +45,7 @@ class SamplerNode(Node):
 
     def __init__(self):
         """Declare parameters, load the checkpoint, create the service and topics."""
-        super().__init__('dexgrasp_sampler')
+        super().__init__(NODE_NAME)
         P = ParameterType
         self.declare_parameter('checkpoint', str(default_checkpoint()),
                                _descriptor('MultiHandDiffuser checkpoint (.pt); read at start',
@@ -57,17 +64,30 @@ class SamplerNode(Node):
         self.declare_parameter('cloud_size', 0,
                                _descriptor('points kept (FPS) from the input cloud, 64..8192; '
                                            "0: the checkpoint's training size", P.PARAMETER_INTEGER))
-        self.sampler = GraspSampler(self.get_parameter('checkpoint').value,
-                                    self.get_parameter('device').value)
+        self.declare_parameter('cloud_topic', CLOUD_TOPIC,
+                               _descriptor('object cloud input of topic mode (SensorDataQoS); relative names '
+                                           'resolve in the node namespace; read at start',
+                                           P.PARAMETER_STRING, read_only=True))
+        try:
+            self.sampler = GraspSampler(self.get_parameter('checkpoint').value,
+                                        self.get_parameter('device').value)
+        except Exception as error:  # a bad path or device is a start-up refusal, not a traceback
+            checkpoint, device = self.get_parameter('checkpoint').value, self.get_parameter('device').value
+            raise StartupParameterError('checkpoint', f'cannot load {checkpoint!r} on device {device!r}: '
+                                        f'{error}') from error
+        check_startup_parameters(self, self._on_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         group = MutuallyExclusiveCallbackGroup()        # one sampling at a time: the CPU is the limit
         self.service = self.create_service(SampleGrasps, SERVICE, self._on_sample, callback_group=group)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.create_publisher(GraspArray, GRASPS_TOPIC, reliable)
-        self.subscription = self.create_subscription(PointCloud2, CLOUD_TOPIC, self._on_cloud,
-                                                     qos_profile_sensor_data, callback_group=group)
-        self.get_logger().info(f'ready: {SERVICE}, {CLOUD_TOPIC} -> {GRASPS_TOPIC}; checkpoint '
-                               f'{self.sampler.checkpoint} (hands {self.sampler.hands})')
+        self.publisher = self.create_publisher(GraspArray, GRASPS_TOPIC, RESULT_QOS)
+        self._status = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
+        self.subscription = self.create_subscription(PointCloud2, self.get_parameter('cloud_topic').value,
+                                                     self._on_cloud, qos_profile_sensor_data,
+                                                     callback_group=group)
+        self.get_logger().info(f'ready: {self.resolve_service_name(self.service.srv_name)}, '
+                               f'{self.subscription.topic_name} -> '
+                               f'{self.publisher.topic_name} (outcomes on {self._status.topic_name}); '
+                               f'checkpoint {self.sampler.checkpoint} (hands {self.sampler.hands})')
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
@@ -126,23 +146,20 @@ class SamplerNode(Node):
                                   self.get_parameter('num_grasps').value,
                                   self.get_parameter('seed').value, '')
         except Exception as error:  # CloudError, SampleRequestError or a bug: the node keeps serving
-            self.get_logger().warning(f'cloud on {CLOUD_TOPIC} refused: {error}')
+            text = f'cloud on {self.subscription.topic_name} refused: {error}'
+            self.get_logger().warning(text)
+            self._status.publish(String(data=text))
             return
         self.publisher.publish(grasps)
+        self._status.publish(String(data=f'{len(grasps.grasps)} {self.get_parameter("hand").value} grasps '
+                                         f'for the cloud in {cloud.header.frame_id!r} on '
+                                         f'{self.publisher.topic_name}'))
 
 
 def main(args=None) -> None:
-    """Spin the node (ros2/demos style)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SamplerNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Spin the node until SIGINT/SIGTERM (see dexgrasp_hands.ros_node for start-up and shutdown)."""
+    sys.exit(run_node(SamplerNode, args=args))
+
+
+if __name__ == '__main__':
+    main()

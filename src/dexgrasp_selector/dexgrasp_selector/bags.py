@@ -4,12 +4,16 @@ rosbag2 itself is not installable here; ``rosbags`` writes the same files (``ros
 a full install). Messages are stored as CDR bytes made by rclpy's own serializer, so what is replayed is
 byte-for-byte what a node published.
 
-Commands::
+Commands (each a ROS executable: ``--ros-args`` remaps and sets the domain as for any node)::
 
     dexgrasp_bag make-example OUT_DIR          # the shipped example bag (clouds + affordance requests)
-    dexgrasp_bag replay BAG [--rate 1.0]       # publish a bag's messages on their topics
+    dexgrasp_bag replay BAG [--rate 1.0] [--ros-args -r /dexgrasp/object_cloud:=/camera/object_cloud]
     dexgrasp_bag record OUT_DIR TOPIC... [--duration 60]
     dexgrasp_bag info BAG
+
+``replay`` waits until every topic of the bag has a subscriber, publishes (reliable, so both reliable and
+best-effort subscribers match) and then waits until every reliable subscriber has acknowledged every
+message before it exits, so the last message is delivered too.
 """
 import argparse
 import importlib
@@ -22,8 +26,10 @@ import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_types_from_msg, Stores, get_typestore
 
-EXAMPLE_CLOUD_TOPIC = '/object_cloud'
-EXAMPLE_TEXT_TOPIC = '/selector_node/affordance'
+from rclpy.duration import Duration
+
+EXAMPLE_CLOUD_TOPIC = '/dexgrasp/object_cloud'      # the launch file's graph (namespace dexgrasp)
+EXAMPLE_TEXT_TOPIC = '/dexgrasp/selector_node/affordance'
 EXAMPLE_REQUESTS = (('mug_camera', (0.0, 0.0, 0.5), 'pour'),
                     ('mug_camera', (0.05, -0.02, 0.45), 'hold it by the handle'))
 
@@ -88,17 +94,27 @@ def example_records(cloud_points: np.ndarray, start_ns: int = 1_700_000_000_000_
     return records
 
 
-def replay(node, path: Path, rate: float = 1.0, qos_for=None, wait_for_subscribers_s: float = 10.0) -> int:
+def replay_qos(depth: int):
+    """Return the replay publishers' QoS: reliable (best-effort subscribers match it too), bag-deep."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=max(1, depth), reliability=ReliabilityPolicy.RELIABLE)
+
+
+def replay(node, path: Path, rate: float = 1.0, qos_for=None, wait_for_subscribers_s: float = 10.0,
+           delivery_timeout_s: float = 30.0) -> int:
     """Publish a bag's messages on their topics at ``rate`` times recorded speed; return the count.
 
     All publishers are made first and playback starts once every topic has a subscriber (or after
-    ``wait_for_subscribers_s``), so the first messages are not published into the void.
+    ``wait_for_subscribers_s``), so the first messages are not published into the void; at the end it
+    waits (up to ``delivery_timeout_s``) until every reliable subscriber has acknowledged every message.
+    ``qos_for(topic)`` overrides the publishers' QoS (default ``replay_qos``).
     """
     messages = list(read_bag(path))
     publishers = {}
     for topic, message, _ in messages:
         if topic not in publishers:
-            publishers[topic] = node.create_publisher(type(message), topic, qos_for(topic) if qos_for else 10)
+            qos = qos_for(topic) if qos_for else replay_qos(sum(t == topic for t, _, _ in messages))
+            publishers[topic] = node.create_publisher(type(message), topic, qos)
     deadline = time.monotonic() + wait_for_subscribers_s
     while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
         time.sleep(0.05)
@@ -110,6 +126,10 @@ def replay(node, path: Path, rate: float = 1.0, qos_for=None, wait_for_subscribe
         if delay > 0:
             time.sleep(delay)
         publishers[topic].publish(message)
+    unacknowledged = [p.topic_name for p in publishers.values()
+                      if not p.wait_for_all_acked(Duration(seconds=delivery_timeout_s))]
+    if unacknowledged:
+        raise TimeoutError(f'not acknowledged within {delivery_timeout_s:.0f} s on {unacknowledged}')
     return len(messages)
 
 
@@ -131,13 +151,15 @@ def _main_info(args) -> int:
 
 def _main_replay(args) -> int:
     import rclpy
-    from rclpy.qos import qos_profile_sensor_data
-    rclpy.init()
+    rclpy.init(args=args.ros_args)
     node = rclpy.create_node('dexgrasp_bag_replay')
     try:
-        count = replay(node, args.bag, args.rate,
-                       lambda topic: qos_profile_sensor_data if topic == EXAMPLE_CLOUD_TOPIC else 10)
-        print(f'replayed {count} messages from {args.bag}')
+        count = replay(node, args.bag, args.rate, wait_for_subscribers_s=args.wait_for_subscribers)
+        names = sorted({node.resolve_topic_name(topic) for topic, _, _ in read_bag(args.bag)})
+        print(f'replayed {count} messages from {args.bag} on {", ".join(names)}, all delivered')
+    except TimeoutError as error:
+        print(f'dexgrasp_bag replay: {error}', file=sys.stderr)
+        return 1
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -146,7 +168,7 @@ def _main_replay(args) -> int:
 
 def _main_record(args) -> int:
     import rclpy
-    rclpy.init()
+    rclpy.init(args=args.ros_args)
     node = rclpy.create_node('dexgrasp_bag_record')
     records = []
     try:
@@ -168,7 +190,9 @@ def _main_record(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Make, inspect, replay or record DexGrasp bags."""
+    """Make, inspect, replay or record DexGrasp bags; ``--ros-args ...`` go to rclpy."""
+    from rclpy.utilities import remove_ros_args
+    full = [sys.argv[0] if sys.argv else 'dexgrasp_bag'] + list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog='dexgrasp_bag', description=__doc__.split('\n')[0])
     commands = parser.add_subparsers(dest='command', required=True)
     make = commands.add_parser('make-example')
@@ -178,12 +202,15 @@ def main(argv=None) -> int:
     play = commands.add_parser('replay')
     play.add_argument('bag', type=Path)
     play.add_argument('--rate', type=float, default=1.0)
+    play.add_argument('--wait-for-subscribers', type=float, default=10.0,
+                      help='seconds to wait for a subscriber on every topic before playing anyway')
     record = commands.add_parser('record')
     record.add_argument('out', type=Path)
     record.add_argument('topics', nargs='+')
     record.add_argument('--duration', type=float, default=60.0)
     record.add_argument('--count', type=int, default=0, help='stop after this many messages (0: no limit)')
-    args = parser.parse_args(argv)
+    args = parser.parse_args(remove_ros_args(full)[1:])
+    args.ros_args = full
     handlers = {'make-example': _main_make_example, 'info': _main_info, 'replay': _main_replay,
                 'record': _main_record}
     return handlers[args.command](args)

@@ -1,8 +1,9 @@
 """run_graph: start the four DexGrasp nodes as separate processes, ask for one functional grasp, stop them.
 
 The nodes are the installed executables (``<prefix>/lib/<package>/<node>``, exactly what ``ros2 run``
-starts); on a full ROS 2 install the same graph comes up with ``ros2 launch dexgrasp_selector
-dexgrasp.launch.py``. Example::
+starts), in namespace ``/dexgrasp`` (``--ros-args -r __ns:=/dexgrasp``) as the launch file puts them; on a
+full ROS 2 install the same graph comes up with ``ros2 launch dexgrasp_selector dexgrasp.launch.py``.
+Example::
 
     run_graph --affordance pour --hand allegro --out out/plan.png
 """
@@ -22,8 +23,17 @@ from dexgrasp_hands.assets import package_file
 
 NODES = (('dexgrasp_sampler', 'sampler_node'), ('dexgrasp_physics', 'physics_node'),
          ('dexgrasp_affordance', 'affordance_node'), ('dexgrasp_selector', 'selector_node'))
-SERVICES = ('/dexgrasp/sample_grasps', '/dexgrasp/validate_grasps', '/dexgrasp/segment_affordance',
-            '/dexgrasp/plan_functional_grasp')
+NAMESPACE = '/dexgrasp'              # the launch file's default namespace
+SERVICE_NAMES = ('sample_grasps', 'validate_grasps', 'segment_affordance', 'plan_functional_grasp')
+PLAN_SERVICE = 'plan_functional_grasp'
+
+
+def services_in(namespace: str) -> tuple:
+    """Return the graph's service names in ``namespace`` ('/robot1' -> '/robot1/sample_grasps', ...)."""
+    return tuple(f'{namespace.rstrip("/")}/{name}' for name in SERVICE_NAMES)
+
+
+SERVICES = services_in(NAMESPACE)
 
 
 def node_executable(package: str, executable: str) -> Path:
@@ -46,12 +56,17 @@ class Graph:
     processes: list
 
     @classmethod
-    def start(cls, log_dir: Path, extra_args: dict | None = None) -> 'Graph':
-        """Start every node with its output in ``log_dir/<node>.log``."""
+    def start(cls, log_dir: Path, extra_args: dict | None = None, namespace: str = NAMESPACE) -> 'Graph':
+        """Start every node in ``namespace`` with its output in ``log_dir/<node>.log``.
+
+        ``extra_args[executable]`` are more ``--ros-args`` arguments of that node (``-p name:=value``...).
+        """
         log_dir.mkdir(parents=True, exist_ok=True)
         processes = []
         for package, executable in NODES:
-            arguments = [str(node_executable(package, executable))] + (extra_args or {}).get(executable, [])
+            arguments = [str(node_executable(package, executable)), '--ros-args', '-r', f'__ns:={namespace}']
+            extra = list((extra_args or {}).get(executable, []))
+            arguments += extra[1:] if extra[:1] == ['--ros-args'] else extra
             log = open(log_dir / f'{executable}.log', 'w')
             processes.append((executable, subprocess.Popen(arguments, stdout=log, stderr=subprocess.STDOUT,
                                                            start_new_session=True), log))
@@ -92,20 +107,21 @@ def wait_for_services(node, services, timeout_s: float, graph: Graph) -> None:
 
 
 def plan_once(node, cloud_points: np.ndarray, frame_id: str, affordance: str, hand: str, candidates: int,
-              seed: int, timeout_s: float):
-    """Call /dexgrasp/plan_functional_grasp once and return the response."""
+              seed: int, timeout_s: float, namespace: str = NAMESPACE):
+    """Call ``<namespace>/plan_functional_grasp`` once and return the response."""
     import rclpy
     from dexgrasp_msgs.srv import PlanFunctionalGrasp
     from std_msgs.msg import Header
     from dexgrasp_hands.cloud_msgs import xyz_to_cloud
-    client = node.create_client(PlanFunctionalGrasp, '/dexgrasp/plan_functional_grasp')
+    service = f'{namespace.rstrip("/")}/{PLAN_SERVICE}'
+    client = node.create_client(PlanFunctionalGrasp, service)
     header = Header(frame_id=frame_id, stamp=node.get_clock().now().to_msg())
     request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(cloud_points, header), affordance=affordance,
                                           hand=hand, num_candidates=candidates, seed=seed)
     future = client.call_async(request)
     rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
     if not future.done():
-        raise TimeoutError(f'no answer from /dexgrasp/plan_functional_grasp within {timeout_s:.0f} s')
+        raise TimeoutError(f'no answer from {service} within {timeout_s:.0f} s')
     return future.result()
 
 

@@ -1,9 +1,13 @@
 """selector_node: "grasp this object for 'pour'" as a service, an action and a topic pipeline.
 
-Serves ``/dexgrasp/plan_functional_grasp`` (srv and action ``dexgrasp_msgs/PlanFunctionalGrasp``), keeps the
-latest cloud of ``cloud_topic`` (SensorDataQoS) for requests that send an empty cloud, plans for every
-``~/affordance`` text (std_msgs/String) against that latest cloud, and publishes the result on
-``~/best_grasp`` (Grasp), ``~/candidates`` (GraspArray), ``~/affordance_map`` and ``~/markers`` (RViz).
+Names are relative to the node's namespace (the launch file puts it in ``/dexgrasp``). Serves
+``plan_functional_grasp`` (srv and action ``dexgrasp_msgs/PlanFunctionalGrasp``), keeps the latest cloud of
+``cloud_topic`` (default ``object_cloud``, SensorDataQoS) for requests that send an empty cloud, plans for
+every ``~/affordance`` text (std_msgs/String) against that latest cloud, and publishes the result on
+``~/best_grasp`` (Grasp), ``~/candidates`` (GraspArray), ``~/affordance_map`` and ``~/markers`` (RViz), all
+depth 1 and transient local, so a late RViz gets the last plan; every plan's outcome (service, action or
+topic) goes to ``~/status``. The peers are reached at ``sample_grasps``, ``validate_grasps`` and
+``segment_affordance`` in the same namespace (parameters ``*_service``).
 """
 import itertools
 import sys
@@ -13,10 +17,8 @@ from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
 from dexgrasp_msgs.msg import AffordanceMap, Grasp, GraspArray, StageTiming
 from dexgrasp_msgs.srv import PlanFunctionalGrasp, SampleGrasps, SegmentAffordance, ValidateGrasps
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
@@ -24,6 +26,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
+from dexgrasp_hands.ros_node import check_startup_parameters, run_node
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings
 from .selection import SelectionConfig
@@ -33,7 +36,10 @@ EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight st
 # rest are dropped without a word (32 at once: 12 never answered). The queue holds any burst we then refuse.
 REQUEST_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-RESULT_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
+NODE_NAME = 'selector_node'
+SERVICE = 'plan_functional_grasp'     # the service and the action
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -65,11 +71,15 @@ PARAMETERS = {
                                          1e-4, 0.1)),
     'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
                                           -1.0, 1.0)),
-    'cloud_topic': ('object_cloud', ParameterDescriptor(description='object cloud input (SensorDataQoS)',
-                                                        read_only=True)),
-    'sampler_service': ('/dexgrasp/sample_grasps', ParameterDescriptor(read_only=True)),
-    'physics_service': ('/dexgrasp/validate_grasps', ParameterDescriptor(read_only=True)),
-    'affordance_service': ('/dexgrasp/segment_affordance', ParameterDescriptor(read_only=True)),
+    'cloud_topic': (CLOUD_TOPIC, ParameterDescriptor(
+        description='object cloud input (SensorDataQoS), kept for empty requests; relative names resolve in '
+                    'the node namespace', read_only=True)),
+    'sampler_service': ('sample_grasps', ParameterDescriptor(description="sampler_node's SampleGrasps",
+                                                             read_only=True)),
+    'physics_service': ('validate_grasps', ParameterDescriptor(description="physics_node's ValidateGrasps",
+                                                               read_only=True)),
+    'affordance_service': ('segment_affordance', ParameterDescriptor(
+        description="affordance_node's SegmentAffordance", read_only=True)),
 }
 
 
@@ -82,9 +92,10 @@ class SelectorNode(Node):
 
     def __init__(self):
         """Declare parameters, create clients, servers, subscriptions and publishers."""
-        super().__init__('selector_node')
+        super().__init__(NODE_NAME)
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
+        check_startup_parameters(self, self._check_parameters, PARAMETERS)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(lambda parameters: setattr(self.planner, 'settings',
                                                                          self._settings()))
@@ -96,12 +107,14 @@ class SelectorNode(Node):
         self._latest_cloud = None
         self._cloud_lock = threading.Lock()
         self._request_ids = itertools.count(1)
-        self.create_subscription(PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud,
-                                 qos_profile_sensor_data, callback_group=MutuallyExclusiveCallbackGroup())
-        self.create_subscription(String, '~/affordance', self._on_affordance_text, 10, callback_group=serve)
-        self.create_service(PlanFunctionalGrasp, '/dexgrasp/plan_functional_grasp', self._on_plan_request,
-                            qos_profile=REQUEST_QOS, callback_group=serve)
-        self._action_server = ActionServer(self, PlanAction, '/dexgrasp/plan_functional_grasp', self._on_goal,
+        self._cloud_subscription = self.create_subscription(
+            PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud, qos_profile_sensor_data,
+            callback_group=MutuallyExclusiveCallbackGroup())
+        text = self.create_subscription(String, '~/affordance', self._on_affordance_text, 10,
+                                        callback_group=serve)
+        self._service = self.create_service(PlanFunctionalGrasp, SERVICE, self._on_plan_request,
+                                            qos_profile=REQUEST_QOS, callback_group=serve)
+        self._action_server = ActionServer(self, PlanAction, SERVICE, self._on_goal,
                                            goal_callback=lambda goal: GoalResponse.ACCEPT,
                                            cancel_callback=lambda goal: CancelResponse.ACCEPT,
                                            goal_service_qos_profile=REQUEST_QOS,
@@ -112,12 +125,18 @@ class SelectorNode(Node):
         self.affordance_publisher = self.create_publisher(AffordanceMap, '~/affordance_map', RESULT_QOS)
         self.markers_publisher = self.create_publisher(MarkerArray, '~/markers', RESULT_QOS)
         self.status_publisher = self.create_publisher(String, '~/status', RESULT_QOS)
-        self.get_logger().info('ready: /dexgrasp/plan_functional_grasp (service and action)')
+        peers = ', '.join(client.srv_name for client in clients.values())
+        self.get_logger().info(f'ready: {self.resolve_service_name(self._service.srv_name)} (service and '
+                               f'action); clouds from '
+                               f'{self._cloud_subscription.topic_name}, texts on {text.topic_name}; peers '
+                               f'{peers}; results on {self.best_publisher.topic_name} ... '
+                               f'(outcomes on {self.status_publisher.topic_name})')
 
     def _make_client(self, stage: str):
         service_type, parameter = PEER_SERVICES[stage]
-        return self.create_client(service_type, self.get_parameter(parameter).value,
-                                  callback_group=self._peers)
+        # The resolved name (namespace and remaps applied), so that messages name the service one can call.
+        name = self.resolve_service_name(self.get_parameter(parameter).value)
+        return self.create_client(service_type, name, callback_group=self._peers)
 
     # ------------------------------------------------------------------ parameters
     def _settings(self) -> PlanSettings:
@@ -151,14 +170,14 @@ class SelectorNode(Node):
         with self._cloud_lock:
             latest = self._latest_cloud
         if latest is None:
-            topic = self.get_parameter('cloud_topic').value
+            topic = self._cloud_subscription.topic_name
             raise PlanError('request', f'the request has an empty cloud and nothing has arrived on {topic} '
                                        'yet')
         return latest
 
     # ------------------------------------------------------------------ entry points
     def _on_plan_request(self, request, response):
-        self._run(request, response)
+        self._run(request, response, via='service')
         return response
 
     def _on_goal(self, goal_handle):
@@ -166,7 +185,7 @@ class SelectorNode(Node):
             goal_handle.publish_feedback(PlanAction.Feedback(stage=stage, progress=progress,
                                                              message=f'running {stage}'))
         result = PlanAction.Result()
-        self._run(goal_handle.request, result, report, lambda: goal_handle.is_cancel_requested)
+        self._run(goal_handle.request, result, report, lambda: goal_handle.is_cancel_requested, via='action')
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.success:
@@ -180,13 +199,24 @@ class SelectorNode(Node):
         seed = self.get_parameter('topic_seed').value
         request = PlanFunctionalGrasp.Request(affordance=text.data, seed=seed)
         response = PlanFunctionalGrasp.Response()
-        self._run(request, response)
-        outcome = 'succeeded' if response.success else 'failed'
-        self.status_publisher.publish(String(data=f'{text.data!r} {outcome}: {response.message}'))
+        self._run(request, response, via='topic')
 
-    def _run(self, request, response, report=lambda stage, progress: None, cancelled=lambda: False) -> None:
-        """Fill ``response`` (service response or action result); every request gets an answer."""
+    def _run(self, request, response, report=lambda stage, progress: None, cancelled=lambda: False,
+             via: str = 'service') -> None:
+        """Fill ``response`` (service response or action result); every request gets an answer.
+
+        Every plan's outcome also goes to ``~/status``: "'<affordance>' succeeded|failed: <message>
+        (<request id>, <service|action|topic>)".
+        """
         request_id = f'plan-{next(self._request_ids)}'
+        try:
+            self._plan_into(request_id, request, response, report, cancelled)
+        finally:
+            outcome = 'succeeded' if response.success else 'failed'
+            self.status_publisher.publish(String(
+                data=f'{request.affordance!r} {outcome}: {response.message} ({request_id}, {via})'))
+
+    def _plan_into(self, request_id: str, request, response, report, cancelled) -> None:
         try:
             cloud = self._cloud_for(request.cloud)
             result = self.planner.plan(request_id, cloud, request.mesh, request.affordance,
@@ -221,17 +251,7 @@ class SelectorNode(Node):
 
 def main(args=None):
     """Run the selector node with a multithreaded executor (plans wait on peers without blocking it)."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = SelectorNode()
-    executor = MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(SelectorNode, num_threads=EXECUTOR_THREADS, args=args))
 
 
 if __name__ == '__main__':

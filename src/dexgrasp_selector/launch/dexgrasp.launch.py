@@ -1,29 +1,45 @@
 """Launch the DexGrasp node graph on a full ROS 2 install: ros2 launch dexgrasp_selector dexgrasp.launch.py.
 
-Arguments: hand (default allegro), cloud_topic (the object cloud the selector keeps for empty requests),
-device (cpu or cuda for the learned nodes). Here, where `launch` is not installable, `run_graph` starts the
-same four executables as processes.
+Every node's names are relative, so the ``namespace`` argument moves the whole graph: by default it is
+``dexgrasp`` (``/dexgrasp/plan_functional_grasp``, ``/dexgrasp/sample_grasps``, ...); two robots on one
+domain are ``namespace:=robot1 hand:=allegro`` and ``namespace:=robot2 hand:=shadowhand``.
+``ros2 launch ... --show-args`` lists the arguments with their descriptions. Here, where `launch` is not
+installable, `run_graph` starts the same four executables with the same names and namespace.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+ARGUMENTS = (
+    ('namespace', 'dexgrasp', 'namespace of the whole graph: its services, action and topics live under it'),
+    ('hand', 'allegro', 'hand used when a request names none: ezgripper, barrett, robotiq_3finger, allegro '
+                        'or shadowhand'),
+    ('cloud_topic', 'object_cloud', 'the object cloud every node subscribes to (sensor_msgs/PointCloud2, '
+                                    'SensorDataQoS); relative names resolve in the namespace, e.g. '
+                                    '/camera/object_cloud for a camera outside it'),
+    ('device', 'cpu', 'torch device of the learned nodes (sampler, affordance): cpu, cuda or cuda:N'),
+    ('physics_workers', '0', 'simulation worker processes of physics_node; 0: one per CPU core'),
+)
+
 
 def generate_launch_description():
-    """Return the four nodes with their main parameters."""
+    """Return the arguments and the four nodes, named as their executables name themselves."""
+    namespace = LaunchConfiguration('namespace')
     hand = LaunchConfiguration('hand')
     cloud_topic = LaunchConfiguration('cloud_topic')
     device = LaunchConfiguration('device')
-    return LaunchDescription([
-        DeclareLaunchArgument('hand', default_value='allegro'),
-        DeclareLaunchArgument('cloud_topic', default_value='object_cloud'),
-        DeclareLaunchArgument('device', default_value='cpu'),
-        Node(package='dexgrasp_sampler', executable='sampler_node', name='sampler_node',
-             parameters=[{'hand': hand, 'device': device}]),
-        Node(package='dexgrasp_physics', executable='physics_node', name='physics_node'),
-        Node(package='dexgrasp_affordance', executable='affordance_node', name='affordance_node',
-             parameters=[{'device': device}]),
-        Node(package='dexgrasp_selector', executable='selector_node', name='selector_node',
-             parameters=[{'hand': hand, 'cloud_topic': cloud_topic}]),
+    workers = LaunchConfiguration('physics_workers')
+    arguments = [DeclareLaunchArgument(name, default_value=default, description=description)
+                 for name, default, description in ARGUMENTS]
+
+    def node(package, executable, parameters):
+        return Node(package=package, executable=executable, name=executable, namespace=namespace,
+                    parameters=[{'cloud_topic': cloud_topic, **parameters}], output='screen')
+
+    return LaunchDescription(arguments + [
+        node('dexgrasp_sampler', 'sampler_node', {'hand': hand, 'device': device}),
+        node('dexgrasp_physics', 'physics_node', {'workers': workers}),
+        node('dexgrasp_affordance', 'affordance_node', {'device': device}),
+        node('dexgrasp_selector', 'selector_node', {'hand': hand}),
     ])

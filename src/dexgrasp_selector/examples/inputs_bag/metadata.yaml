@@ -21,7 +21,7 @@ rosbag2_bagfile_information:
   topics_with_message_count:
   - message_count: 2
     topic_metadata:
-      name: /object_cloud
+      name: /dexgrasp/object_cloud
       offered_qos_profiles: []
       serialization_format: cdr
       type: sensor_msgs/msg/PointCloud2
@@ -29,7 +29,7 @@ rosbag2_bagfile_information:
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
   - message_count: 2
     topic_metadata:
-      name: /selector_node/affordance
+      name: /dexgrasp/selector_node/affordance
       offered_qos_profiles: []
       serialization_format: cdr
       type: std_msgs/msg/String
