@@ -74,6 +74,57 @@ def test_32_concurrent_plans_are_all_answered_unmixed(runner, points):
     assert result['busy_slowest_s'] < 5.0
 
 
+def _plan(runner, points, seed=0, frame='base', candidates=16):
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(points, Header(frame_id=frame)),
+                                          affordance='pour', hand='allegro', num_candidates=candidates,
+                                          seed=seed)
+    done, result = runner.send(reliability.Case('plan', 'plan', request))
+    assert runner.spin_until(done, 300.0), 'no answer'
+    response = result()
+    assert response.success, response.message
+    return response
+
+
+def _position(grasp) -> np.ndarray:
+    p = grasp.pose.pose.position
+    return np.array([p.x, p.y, p.z])
+
+
+def test_an_object_at_0_2_5_100_m_gets_the_same_plan_in_its_frame(runner, points):
+    reference = _plan(runner, points)
+    valid = {grasp.id for grasp in reference.candidates.grasps}
+    for distance in (2.0, 5.0, 100.0):
+        offset = np.float32([distance, 0.0, 0.0])
+        response = _plan(runner, points + offset)
+        assert response.best_grasp.id == reference.best_grasp.id, response.message
+        assert response.best_grasp.pose.header.frame_id == 'base'
+        np.testing.assert_allclose(_position(response.best_grasp) - offset, _position(reference.best_grasp),
+                                   atol=1e-4)
+        # The float32 cloud is quantized differently out there: one borderline grasp of 16 may flip.
+        assert len({grasp.id for grasp in response.candidates.grasps} ^ valid) <= 1, response.message
+
+
+def test_a_seeded_plan_is_the_same_warm_and_after_the_peers_restart(runner, points):
+    first = _plan(runner, points, seed=11)
+    warm = _plan(runner, points, seed=11)
+    for name in ('sampler_node', 'physics_node', 'affordance_node'):
+        process = runner.graph.process(name)
+        os.kill(process.pid, signal.SIGINT)
+        process.wait(timeout=30)
+        runner.graph.restart(name)
+    runner.spin_until(lambda: False, 2.0)
+    runner.wait_for_servers(300.0)
+    cold = _plan(runner, points, seed=11)
+    for other in (warm, cold):
+        assert other.best_grasp.id == first.best_grasp.id, other.message
+        np.testing.assert_array_equal(_position(other.best_grasp), _position(first.best_grasp))
+        assert [g.id for g in other.candidates.grasps] == [g.id for g in first.candidates.grasps]
+        assert other.message == first.message
+
+
 def test_a_peer_stopped_mid_validation_fails_the_stage_within_2_s(runner, points):
     result = reliability.dead_peer(runner, points, signal.SIGINT)      # leaves physics down: the last test
     print(result)

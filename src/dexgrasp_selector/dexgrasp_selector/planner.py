@@ -24,6 +24,7 @@ from .selection import select_functional_grasp, select_task_grasp, SelectionConf
 
 STAGES = ('sample', 'segment', 'validate', 'select')
 POLL_S = 0.2        # how often a waiting plan looks at the graph (server count, cancel)
+HANDSHAKE_RESEND_S = 2.0    # a handshake request unanswered this long is sent again
 
 
 class PlanError(Exception):
@@ -47,7 +48,7 @@ class PlanSettings:
     segment_timeout_s: float = 30.0
     service_wait_s: float = 10.0            # DDS discovery of a peer can take seconds on a loaded machine
     max_plans_in_flight: int = 4            # one more is refused at once ("busy"); < the executor's threads
-    peer_lost_s: float = 0.5                # a stage fails once its service has had no server for this long
+    peer_lost_s: float = 0.25               # a stage fails once its service has had no server for this long
     affordance_threshold: float = -1.0       # < 0: the threshold the affordance node reports
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     validation: str = 'best_first'          # or 'all': every sampled grasp through physics, then select
@@ -110,6 +111,10 @@ class Planner:
         self._hand_lock = threading.Lock()
         self._admission_lock = threading.Lock()
         self._in_flight = 0
+        self._handshakes = {}           # stage -> (client, generation) whose answers are known to arrive
+        self._generations = {}          # stage -> how often its server count changed
+        if count_servers is not None:
+            threading.Thread(target=self._watch_servers, name='watch-peer-servers', daemon=True).start()
 
     # ------------------------------------------------------------------ checks
     def check_request(self, cloud, affordance: str, hand: str, num_candidates: int):
@@ -217,7 +222,8 @@ class Planner:
                                 affordance_map).order
 
         def validate(batch):
-            grasps = [sampled.grasps.grasps[i] for i in batch]
+            grasps = GraspArray(header=sampled.grasps.header, request_id=sampled.grasps.request_id,
+                                grasps=[sampled.grasps.grasps[i] for i in batch])
             request = ValidateGrasps.Request(cloud=cloud, mesh=mesh, grasps=grasps)
             return self._wait(self._call('validate', request), self.settings.validate_timeout_s,
                               cancelled).grasps.grasps
@@ -289,7 +295,31 @@ class Planner:
         ready = client.service_is_ready() or client.wait_for_service(timeout_sec=self.settings.service_wait_s)
         if not ready:
             raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
-        return _PendingCall(stage, client, request, self._server_count(client))
+        servers = self._server_count(client)
+        self._handshake(stage, client, servers, type(request))
+        return _PendingCall(stage, client, request, servers)
+
+    def _handshake(self, stage: str, client, servers: int, request_type) -> None:
+        """Before a client's first request to a server (set), make sure answers come back.
+
+        Fast DDS drops an answer whose reader the server has not matched within 100 ms
+        (ros2/rmw_fastrtps#390): right after a peer (re)starts, ``service_is_ready()`` is true, the request
+        arrives, and the answer is lost, so the stage waited out its whole timeout. An empty request (every
+        peer refuses it at once) is sent until one is answered, for at most ``service_wait_s``; then the real
+        request goes. A server set is new when the client is, or when the watcher saw the count change.
+        """
+        with self._admission_lock:
+            key = (id(client), self._generations.get(stage, 0))
+            if self._handshakes.get(stage) == key:
+                return
+        deadline = time.monotonic() + max(self.settings.service_wait_s, HANDSHAKE_RESEND_S)
+        while time.monotonic() < deadline:
+            probe = _PendingCall(stage, client, request_type(), servers)
+            if probe.event.wait(HANDSHAKE_RESEND_S):
+                with self._admission_lock:
+                    self._handshakes[stage] = key
+                return
+            client.remove_pending_request(probe.future)
 
     def _wait(self, call: '_PendingCall', timeout_s: float, cancelled=lambda: False):
         """Wait for a stage's answer; raise PlanError on timeout, cancel, refusal, or a vanished service.
@@ -323,7 +353,9 @@ class Planner:
                 self.logger.info(f'{call.client.srv_name}: {call.servers} -> {servers} servers; '
                                  'sending again')
                 call.client.remove_pending_request(call.future)
-                call = _PendingCall(call.stage, self._renew(call.stage, call.client), call.request, servers)
+                client = self._renew(call.stage, call.client)
+                self._handshake(call.stage, client, servers, type(call.request))
+                call = _PendingCall(call.stage, client, call.request, servers)
         response = call.future.result()
         if response is None:
             raise PlanError(call.stage, f'{call.client.srv_name} failed: {call.future.exception()}')
@@ -334,6 +366,21 @@ class Planner:
     def _abandon(self, call: '_PendingCall') -> None:
         call.client.remove_pending_request(call.future)
         self._renew(call.stage, call.client)
+
+    def _watch_servers(self) -> None:
+        """Count each stage's servers every POLL_S; a change (a peer died or came up) is a new generation."""
+        counts = {}
+        while True:
+            try:
+                current = {stage: self._server_count(client) for stage, client in list(self.clients.items())}
+            except Exception:  # the node is shutting down
+                return
+            with self._admission_lock:
+                for stage, count in current.items():
+                    if counts.get(stage) != count:
+                        self._generations[stage] = self._generations.get(stage, 0) + 1
+            counts = current
+            time.sleep(POLL_S)
 
     def _server_count(self, client) -> int:
         return self.count_servers(client.srv_name) if self.count_servers else -1

@@ -342,6 +342,21 @@ class Runner:
             return Outcome(case, False, seconds=seconds, crashed=self.graph.dead())
         return Outcome(case, True, bool(response.success), response.message, seconds, self.graph.dead())
 
+    def set_selector_parameter(self, name: str, value: str, namespace: str = '/dexgrasp') -> bool:
+        """Set a string parameter of the selector node; return whether it took."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+        service = f'{namespace.rstrip("/")}/selector_node/set_parameters'
+        client = self.node.create_client(SetParameters, service)
+        try:
+            if not client.wait_for_service(timeout_sec=10.0):
+                return False
+            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+            future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+            return self.spin_until(future.done, 10.0) and future.result().results[0].successful
+        finally:
+            self.node.destroy_client(client)
+
     def wait_for_servers(self, timeout_s: float) -> None:
         """Block until every client and the action have a server."""
         ready = lambda: (all(c.service_is_ready() for c in self.clients.values())  # noqa: E731
@@ -451,6 +466,15 @@ def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 6
     from dexgrasp_hands.cloud_msgs import xyz_to_cloud
     request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(points, Header(frame_id='camera')),
                                           affordance='pour', hand='shadowhand', num_candidates=512, seed=1)
+    # Best-first validation stops at the first valid batch of 8 (seconds): validate all 512 (minutes) instead.
+    runner.set_selector_parameter('validation', 'all')
+    try:
+        return _kill_mid_validation(runner, request, sig, timeout_s)
+    finally:
+        runner.set_selector_parameter('validation', 'best_first')
+
+
+def _kill_mid_validation(runner, request, sig: int, timeout_s: float) -> dict:
     future = runner.clients['plan'].call_async(request)
     physics = runner.graph.process('physics_node')
     # Sampling 512 ShadowHand grasps takes a while; validating them takes minutes: wait for validation.
@@ -541,7 +565,7 @@ def summarize(outcomes: list) -> dict:
 class RunningGraph:
     """The four nodes of ``graph.Graph`` with access to each process and its log."""
 
-    def __init__(self, log_dir: Path, physics_workers: int = 1):
+    def __init__(self, log_dir: Path, physics_workers: int = 2):
         """Start them (physics with ``physics_workers`` simulation processes)."""
         from .graph import Graph
         self.log_dir = log_dir
@@ -611,12 +635,20 @@ def format_table(table: dict, concurrency: dict, peers: list, memory: dict, load
                      f'{w["p95_second_half_s"]:.1f} s)')
     for peer in peers:
         lines.append(f'dead peer ({peer["signal"]} to physics_node mid-validation): answered after '
-                     f'{peer["seconds"]:.2f} s: {peer["message"][:120]}; its workers left running: '
-                     f'{peer.get("workers_left_after_5_s", "?")} of {peer.get("workers", "?")}')
+                     f'{peer["seconds"]:.2f} s: {peer["message"][:200]}; its simulation workers still '
+                     f'running 5 s later: {peer.get("workers_left_after_5_s", "?")} of '
+                     f'{peer.get("workers", "?")}')
     if memory:
         lines += ['', 'peak memory (VmHWM, node + workers): '
                   + ', '.join(f'{name} {mb:.0f} MB' for name, mb in memory.items())]
     return '\n'.join(lines)
+
+
+def fast_liveliness_profile() -> Path:
+    """Return the opt-in Fast DDS profile with a 1 s participant lease (share/dexgrasp_selector/config)."""
+    from dexgrasp_hands.assets import package_file
+    return package_file('dexgrasp_selector', 'config/fastdds_fast_liveliness.xml',
+                        Path(__file__).resolve().parents[1])
 
 
 def parse_args(argv=None):
@@ -627,6 +659,9 @@ def parse_args(argv=None):
     parser.add_argument('--concurrent', type=int, default=32)
     parser.add_argument('--services', default='sample,segment,validate,plan,action')
     parser.add_argument('--no-dead-peer', action='store_true')
+    parser.add_argument('--fast-liveliness', action='store_true',
+                        help='run the graph and this client with config/fastdds_fast_liveliness.xml '
+                             '(1 s lease)')
     parser.add_argument('--load-period', type=float, default=1.0, help='seconds between steady-load plans')
     parser.add_argument('--load-duration', type=float, default=120.0, help='seconds of steady load; 0: none')
     parser.add_argument('--kill-timeout', type=float, default=150.0,
@@ -640,6 +675,8 @@ def main(argv=None) -> int:
     from .graph import example_cloud_path
     args = parse_args(argv)
     points = np.load(example_cloud_path())['points']
+    if args.fast_liveliness:
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(fast_liveliness_profile())
     graph = RunningGraph(args.log_dir)
     runner = None
     try:

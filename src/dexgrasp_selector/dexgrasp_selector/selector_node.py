@@ -65,7 +65,7 @@ PARAMETERS = {
                                     0.0, 600.0)),
     'max_plans_in_flight': (4, _integer('plans run at once; one more is refused at once ("busy"); below the '
                                         f'executor\'s {EXECUTOR_THREADS} threads', 1, EXECUTOR_THREADS - 2)),
-    'peer_lost_s': (0.5, _float('a stage fails once its peer service has had no server this long',
+    'peer_lost_s': (0.25, _float('a stage fails once its peer service has had no server this long',
                                 0.0, 60.0)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
