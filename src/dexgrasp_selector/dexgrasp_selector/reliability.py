@@ -558,7 +558,8 @@ def summarize(outcomes: list) -> dict:
         if outcome.wrong:
             row['wrong'] += 1
             row['wrong_cases'].append(f'{outcome.case.name}: {outcome.wrong}: {outcome.message[:100]}')
-        row['slowest_s'] = max(row['slowest_s'], outcome.seconds)
+        if outcome.seconds >= row['slowest_s']:
+            row['slowest_s'], row['slowest_case'] = outcome.seconds, outcome.case.name
     return table
 
 
@@ -607,13 +608,15 @@ class RunningGraph:
 
 def format_table(table: dict, concurrency: dict, peers: list, memory: dict, load: dict | None = None) -> str:
     """Return the benchmark's printout (markdown)."""
-    lines = ['| target | cases tried | answered | crashes | hangs | wrong answers | slowest answer (s) |',
+    lines = ['| target | cases tried | answered | crashes | hangs | wrong answers '
+             '| slowest answer (s, case) |',
              '|---|---|---|---|---|---|---|']
     for service in ('sample', 'segment', 'validate', 'plan', 'action'):
         if service in table:
             row = table[service]
             lines.append(f'| {service} | {row["tried"]} | {row["answered"]} | {row["crashes"]} '
-                         f'| {row["hangs"]} | {row["wrong"]} | {row["slowest_s"]:.2f} |')
+                         f'| {row["hangs"]} | {row["wrong"]} | {row["slowest_s"]:.2f} '
+                         f'({row.get("slowest_case", "")}) |')
     total = {key: sum(row[key] for row in table.values())
              for key in ('tried', 'answered', 'crashes', 'hangs', 'wrong')}
     lines.append(f'| **all** | {total["tried"]} | {total["answered"]} | {total["crashes"]} '
