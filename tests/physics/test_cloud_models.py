@@ -86,6 +86,10 @@ def test_single_view_is_completed_behind_the_visible_side():
         assert chamfer_mm(built.mesh, sphere) < 5.0, model
     without = cloud_collision_model(points, 'convex-hull')  # the same cloud taken as a full one: a shell
     assert without.mesh.volume < 0.6 * sphere.volume
+    # Mirrored about the middle, the back is round: less than the flat back plane's slab, still most of it.
+    plane = cloud_collision_model(points, 'convex-hull', viewpoint=view.eye).mesh.volume
+    mirrored = cloud_collision_model(points, 'convex-hull', viewpoint=view.eye, mirror=True).mesh.volume
+    assert 0.8 * sphere.volume < mirrored < plane
 
 
 def test_outliers_do_not_grow_the_model(cylinder):

@@ -81,3 +81,11 @@ def test_noise_floor_moves_every_grasp_by_one_millimetre():
     assert np.allclose(np.linalg.norm(moved.translation - grasps.translation, axis=1), 0.001)
     assert np.array_equal(moved.theta, grasps.theta) and np.allclose(grasps.translation, 0.0)
     assert np.allclose(shifted(grasps, 0.001, seed=3).translation, moved.translation)
+
+
+def test_paired_keeps_only_clouds_that_every_model_has():
+    from dexgrasp_physics.crosscheck_reconstruction import paired
+    rows = [_row('full', 'allegro', 'voxels', [1], [1]), _row('full', 'allegro', 'poisson', [1], [0]),
+            _row('view0', 'allegro', 'voxels', [1], [1])]
+    kept = paired(rows, ['voxels', 'poisson'])
+    assert sorted(r.key for r in kept) == sorted(r.key for r in rows[:2])

@@ -75,11 +75,13 @@ def voxel_size_m(points: np.ndarray) -> float:
     return float(np.clip(extent / VOXELS_PER_EXTENT, MIN_VOXEL_M, MAX_VOXEL_M))
 
 
-def occluded_points(points: np.ndarray, viewpoint, step_m: float) -> np.ndarray:
+def occluded_points(points: np.ndarray, viewpoint, step_m: float, depth_scale: float = 1.0,
+                    mirror: bool = False) -> np.ndarray:
     """Return points filling the volume behind a single view, bounded by the object's extent (see module doc).
 
     Each point is moved away from ``viewpoint`` along its ray in steps of ``step_m`` until it reaches the
-    back plane; returns the original points and all the moved copies.
+    back plane (``depth_scale`` times the object's width behind the nearest point); returns the original
+    points and all the moved copies.
     """
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
     axis = points.mean(axis=0) - viewpoint
@@ -91,14 +93,18 @@ def occluded_points(points: np.ndarray, viewpoint, step_m: float) -> np.ndarray:
     across -= across.mean(axis=0)
     basis = np.linalg.svd(across, full_matrices=False)[2][:2]     # the two directions across the view
     extents = np.ptp(across @ basis.T, axis=0)
-    back = depth.min() + max(float(extents.min()), float(np.ptp(depth)))
+    width = depth_scale * max(float(extents.min()), float(np.ptp(depth)))
+    if mirror:        # the back mirrors the front about the object's middle (round objects: exact)
+        back = np.maximum(depth, 2 * (depth.min() + width / 2) - depth)
+    else:
+        back = depth.min() + width
     rays = points - viewpoint
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     along = rays @ axis                                   # > 0 for points in front of the camera
     if (along <= 0.05).any():
         raise ReconstructionError(f'{int((along <= 0.05).sum())} points lie beside or behind the viewpoint; '
                                   'give the camera position the cloud was seen from')
-    length = (back - depth) / along                       # ray distance to the back plane
+    length = np.maximum(back - depth, 0.0) / along        # ray distance to the back
     steps = np.arange(step_m, float(length.max()) + step_m, step_m)
     moved = points[:, None, :] + rays[:, None, :] * steps[None, :, None]
     keep = steps[None, :] < length[:, None]
@@ -283,7 +289,7 @@ def voxel_model(points: np.ndarray, voxel_m: float | None = None, lattice: bool 
 
 
 def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MODEL,
-                          viewpoint=None) -> CloudModel:
+                          viewpoint=None, depth_scale: float = 1.0, mirror: bool = False) -> CloudModel:
     """Build collision model ``model`` of a cloud (N, 3); ``viewpoint``: camera position of a single view.
 
     Raises ReconstructionError for an unusable cloud (too few points, NaN, flat) or viewpoint.
@@ -295,9 +301,11 @@ def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MOD
     if model == 'poisson':
         mesh, method = reconstruct_mesh(points, viewpoint=viewpoint)
         return CloudModel(mesh, None, method, time.perf_counter() - started, len(points))
-    view = 'single-view' if viewpoint is not None else 'full'
+    view = 'full' if viewpoint is None else ('single-view' + (f'x{depth_scale:g}' if depth_scale != 1 else '')
+                                             + ('-mirror' if mirror else ''))
     voxel_m = voxel_size_m(points)
-    solid = occluded_points(points, viewpoint, voxel_m / 2) if viewpoint is not None else points
+    solid = (occluded_points(points, viewpoint, voxel_m / 2, depth_scale, mirror) if viewpoint is not None
+             else points)
     if model == 'convex-hull':
         hull = trimesh.Trimesh(solid).convex_hull
         pieces = ConvexPieces([np.asarray(hull.vertices)], [np.asarray(hull.faces, dtype=np.int32)],

@@ -192,10 +192,11 @@ def plot(summary: list, path: Path) -> None:
     figure, ax = plt.subplots(figsize=(max(6, 1.2 * len(rows)), 4))
     ax.bar(x - 0.2, [r['false_pass_rate'] * 100 for r in rows], 0.4, label='false passes')
     ax.bar(x + 0.2, [r['recall'] * 100 for r in rows], 0.4, label='recall')
-    for goal, style in ((10, ':'), (15, '--'), (80, '-.')):
-        ax.axhline(goal, color='k', linestyle=style, linewidth=0.8)
+    for goal, style, name in ((10, ':', 'goal: false passes, full'), (15, '--', 'goal: false passes, single'),
+                              (80, '-.', 'goal: recall')):
+        ax.axhline(goal, color='k', linestyle=style, linewidth=0.8, label=name)
     ax.set_xticks(x, labels, fontsize=8)
-    ax.set_ylabel('% (goals: false passes <= 10 full / 15 single, recall >= 80)')
+    ax.set_ylabel('% of grasps')
     ax.set_title('verdicts on a collision model of a cloud vs on the true mesh', fontsize=10)
     ax.legend(fontsize=8)
     figure.tight_layout()
@@ -223,6 +224,8 @@ def _arguments(argv):
                         help='in the table, judge the models with this displacement limit (default: the '
                              "protocol's 2 cm; the true mesh always keeps it)")
     parser.add_argument('--report-only', action='store_true', help='write the table from the rows file only')
+    parser.add_argument('--paired', action='store_true',
+                        help='with --report-only: only the (object, cloud, hand) that every --models has')
     return parser.parse_args(argv)
 
 
@@ -238,6 +241,8 @@ def main(argv=None) -> int:
     hands = [hand_spec(h).name for h in args.hands]
     sampler = GraspSampler(args.checkpoint)
     validator = PhysicsValidator(PhysicsParams(), workers=args.workers, cache_dir=args.cache_dir)
+    if args.paired:
+        rows = paired(rows, args.models)
     if args.report_only:
         return _report(rows, args.out, rows_path, args.model_threshold_m)
     bar = tqdm(total=len(args.objects) * (1 + args.views) * len(hands) * len(args.models), unit='row')
@@ -290,6 +295,15 @@ def main(argv=None) -> int:
         bar.close()
         validator.close()
     return _report(rows, args.out, rows_path, args.model_threshold_m)
+
+
+def paired(rows: list, models: list) -> list:
+    """Keep the rows of the (object, cloud, hand) that have a row of every one of ``models``."""
+    have = {}
+    for row in rows:
+        have.setdefault((row.object_name, row.view, row.hand), set()).add(row.model)
+    complete = {key for key, found in have.items() if set(models) <= found}
+    return [r for r in rows if (r.object_name, r.view, r.hand) in complete and r.model in models]
 
 
 def _report(rows: list, out: Path, rows_path: Path, threshold_m: float | None) -> int:
