@@ -92,6 +92,14 @@ def test_single_view_is_completed_behind_the_visible_side():
     assert 0.8 * sphere.volume < mirrored < plane
 
 
+def test_auto_is_poisson_for_full_clouds_and_the_completed_hull_for_single_views(cylinder):
+    cloud = sample_object_cloud(cylinder, 1024, seed=0).points
+    assert not cloud_collision_model(cloud, 'auto').method.startswith('convex-hull/')
+    eye = orbit_eye(0.0, 20.0, 0.5)
+    view = render_depth_view(cylinder, look_at(eye), noise=DepthNoise.none()).points('object')
+    assert cloud_collision_model(view, 'auto', viewpoint=eye).method == 'convex-hull/single-view'
+
+
 def test_outliers_do_not_grow_the_model(cylinder):
     cloud = sample_object_cloud(cylinder, 2048, seed=0).points.astype(np.float64)
     outliers = np.random.default_rng(0).uniform(-0.15, 0.15, (6, 3))

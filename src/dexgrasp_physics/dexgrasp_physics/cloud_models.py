@@ -4,7 +4,8 @@
 refinement, the penetration depth and the Chamfer distance) and, where the model makes them itself, the
 convex pieces MuJoCo collides with (otherwise CoACD cuts the surface, ``collision.convex_pieces``).
 
-Models (``COLLISION_MODELS``):
+Models (``COLLISION_MODELS``; ``auto``, the default, is ``poisson`` for a full cloud and ``convex-hull`` for
+a single view, as measured by ``crosscheck_reconstruction``):
 
 * ``voxels`` -- the cloud's occupancy on a grid of ``voxel_m`` (from the object's size), closed by one voxel
   and filled inside; the pieces are the filled voxels merged into boxes along z and then y (no CoACD).
@@ -36,8 +37,12 @@ import trimesh
 from .collision import ConvexPieces
 from .reconstruction import check_cloud, oriented_normals, reconstruct_mesh, ReconstructionError
 
-COLLISION_MODELS = ('voxels', 'voxel-hulls', 'voxels-raw', 'convex-hull', 'poisson')
-DEFAULT_COLLISION_MODEL = 'poisson'   # what the validator did before; crosscheck_reconstruction chooses
+COLLISION_MODELS = ('auto', 'voxels', 'voxel-hulls', 'voxels-raw', 'convex-hull', 'poisson')
+# Chosen by crosscheck_reconstruction (README): on full clouds Poisson has the fewest false passes (5 %) and
+# the best agreement with the true mesh (83 %); on single views the completed convex hull (28 % false
+# passes, 68 % agreement; Poisson 47 %, 52 %). No model meets the issue's goals yet.
+DEFAULT_COLLISION_MODEL = 'auto'
+AUTO_MODEL = {'full': 'poisson', 'single-view': 'convex-hull'}
 VOXELS_PER_EXTENT = 28            # grid cells along the object's longest side
 MIN_VOXEL_M, MAX_VOXEL_M = 0.003, 0.008
 OUTLIER_NEIGHBOURS, OUTLIER_STD_RATIO = 16, 2.5
@@ -295,6 +300,8 @@ def cloud_collision_model(points: np.ndarray, model: str = DEFAULT_COLLISION_MOD
     Raises ReconstructionError for an unusable cloud (too few points, NaN, flat) or viewpoint.
     """
     check_model(model)
+    if model == 'auto':
+        model = AUTO_MODEL['full' if viewpoint is None else 'single-view']
     started = time.perf_counter()
     points = check_cloud(points)
     points = check_cloud(drop_outliers(points))

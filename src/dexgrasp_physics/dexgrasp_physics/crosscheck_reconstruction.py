@@ -212,7 +212,8 @@ def _arguments(argv):
     parser.add_argument('--grasps', type=int, default=16, help='sampled grasps per (object, cloud, hand)')
     parser.add_argument('--views', type=int, default=2, help='single depth views per object')
     parser.add_argument('--points', type=int, default=2048, help='points of the full cloud')
-    parser.add_argument('--models', nargs='+', default=list(COLLISION_MODELS) + [MESH_SHIFTED],
+    measured = [m for m in COLLISION_MODELS if m != 'auto']      # auto is one of them per cloud kind
+    parser.add_argument('--models', nargs='+', default=measured + [MESH_SHIFTED],
                         choices=COLLISION_MODELS + (MESH_SHIFTED,),
                         help=f'{MESH_SHIFTED}: the true mesh, every grasp moved by 1 mm (the noise floor)')
     parser.add_argument('--workers', type=int, default=1)
