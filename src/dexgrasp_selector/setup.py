@@ -27,6 +27,7 @@ setup(
             'selector_node = dexgrasp_selector.selector_node:main',
             'run_graph = dexgrasp_selector.graph:main',
             'dexgrasp_bag = dexgrasp_selector.bags:main',
+            'plan_client = dexgrasp_selector.example_client:main',
             'benchmark_graph = dexgrasp_selector.graph_benchmark:main',
             'benchmark_reliability = dexgrasp_selector.reliability:main',
         ],

@@ -62,10 +62,22 @@ def _request(points, frame='camera', hand='allegro', seed=0, affordance='pour'):
                                        num_candidates=CANDIDATES, seed=seed)
 
 
+def _assert_arm_ready(grasp, frame):
+    """Check the arm planner's approach: unit direction, distance, pre-grasp pose backed off along it."""
+    direction = np.array([grasp.approach_direction.vector.x, grasp.approach_direction.vector.y,
+                          grasp.approach_direction.vector.z])
+    assert grasp.approach_direction.header.frame_id == frame and grasp.pregrasp_pose.header.frame_id == frame
+    assert abs(np.linalg.norm(direction) - 1.0) < 1e-6 and grasp.approach_distance_m > 0.0
+    at, before = grasp.pose.pose.position, grasp.pregrasp_pose.pose.position
+    moved = np.array([at.x - before.x, at.y - before.y, at.z - before.z])
+    assert np.allclose(moved, grasp.approach_distance_m * direction, atol=1e-6)
+
+
 def _assert_valid_stamped(response, frame, hand):
     assert response.success, response.message
     best = response.best_grasp
     assert best.pose.header.frame_id == frame and best.hand_name == hand
+    _assert_arm_ready(best, frame)
     assert list(best.posture.name) == HandModel(hand).joint_names
     assert best.quality.physics_checked and best.quality.physics_valid
     assert best.quality.affordance_checked and best.quality.contact_points > 0
@@ -136,10 +148,15 @@ def test_bag_replay_answers_every_request_and_records_to_a_bag(graph, tmp_path):
     texts = [m.data for topic, m, _ in bags.read_bag(bag) if topic == bags.EXAMPLE_TEXT_TOPIC]
     replayer = threading.Thread(target=bags.replay, args=(client.node, bag, 1.0))
     replayer.start()
-    assert client.spin_until(lambda: len(statuses) >= len(texts) and not replayer.is_alive(), 600.0), \
-        f'{len(statuses)} answers for {len(texts)} requests'
+    # ~/status has one line for every plan; those of the bag's texts end with ", topic)".
+    topic_answers = lambda: [s for s in statuses if s.data.endswith(', topic)')]  # noqa: E731
+    assert client.spin_until(lambda: len(topic_answers()) >= len(texts) and not replayer.is_alive(), 600.0), \
+        f'{len(topic_answers())} answers for {len(texts)} requests'
+    statuses = topic_answers()
     succeeded = [s.data for s in statuses if ' succeeded: ' in s.data]
-    assert all(status.data.startswith(repr(text)) for status, text in zip(statuses, texts))
+    answers = [s.data for s in statuses]
+    # Topic plans run concurrently, so their answers come in the order they finish: one per request.
+    assert all(sum(answer.startswith(f'{text!r} ') for answer in answers) == 1 for text in texts), answers
     assert succeeded, f'no bag request succeeded: {[s.data for s in statuses]}'
     assert client.spin_until(lambda: len(best) >= len(succeeded), 20.0)
     assert all(grasp.pose.header.frame_id == 'mug_camera' for grasp in best)
@@ -182,7 +199,9 @@ def test_action_reports_each_stage_and_can_be_cancelled(graph, mug_points):
     result = sent.result().get_result_async()
     assert client.spin_until(result.done, 300.0)
     _assert_valid_stamped(result.result().result, 'camera', 'allegro')
-    assert stages[:4] == ['sample', 'validate', 'segment', 'select']
+    # best-first validation (the default) needs the affordance map before physics: segment comes first then
+    assert stages[:4] in (['sample', 'validate', 'segment', 'select'],
+                          ['sample', 'segment', 'validate', 'select'])
     cancelled_goal = action.send_goal_async(goal)
     assert client.spin_until(cancelled_goal.done, 20.0)
     handle = cancelled_goal.result()
@@ -192,3 +211,24 @@ def test_action_reports_each_stage_and_can_be_cancelled(graph, mug_points):
     assert client.spin_until(final.done, 300.0)
     assert final.result().status == GoalStatus.STATUS_CANCELED
     assert not final.result().result.success and 'cancel' in final.result().result.message
+
+
+def test_the_example_plan_client_logs_an_arm_ready_grasp(graph, mug_points):
+    client, _, logs = graph
+    camera = client.node.create_publisher(PointCloud2, '/dexgrasp/object_cloud', qos_profile_sensor_data)
+    log_path = logs / 'plan_client.log'
+    example = NodeProcess('dexgrasp_selector', 'plan_client', DOMAIN_ID,
+                          {'affordance': 'pour', 'hand': 'allegro', 'num_candidates': CANDIDATES}, log_path)
+    try:
+        cloud = xyz_to_cloud(mug_points, Header(frame_id='head_camera'))
+        deadline = time.monotonic() + 300.0
+        while example.process.poll() is None and time.monotonic() < deadline:    # a camera at 2 Hz
+            camera.publish(cloud)
+            client.spin_until(lambda: False, 0.5)
+        assert example.process.poll() == 0, log_path.read_text()
+    finally:
+        example.stop()
+    log = log_path.read_text()
+    assert "allegro grasp" in log and "in frame 'head_camera'" in log, log
+    assert '1. pre-grasp: base link at' in log and '2. approach: 10 cm straight along' in log, log
+    assert '3. grasp: base link at' in log, log

@@ -4,10 +4,16 @@ Pose: ``Grasp.pose`` is the hand base link in ``header.frame_id``; ``posture`` n
 joints (any order on input; HandModel order on output). Quality fields travel in ``GraspSet.extras``:
 ``physics_checked``, ``valid``, ``displacement_m`` (N, 6), ``penetration_m``, ``failure_reason``,
 ``affordance_distance_m``, ``contact_points``, ``score``.
+
+Approach (for an arm planner, as ``moveit_msgs/Grasp.pre_grasp_approach``): with the hand's ``HandModel``,
+``approach_direction`` is the way the palm faces at the grasp (``HandModel.approach_axis``), and
+``pregrasp_pose`` is ``pose`` moved back along it by ``approach_distance_m`` (default 10 cm), orientation
+kept; the arm moves the hand there with ``pregrasp_posture``, then straight along the direction to
+``pose``, then closes to ``posture``.
 """
 import numpy as np
 from dexgrasp_msgs.msg import Grasp, GraspArray
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, Vector3
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -16,6 +22,7 @@ from .grasp_set import GraspSet
 from .hand_specs import hand_spec
 
 TEST_DIRECTIONS = ('+x', '-x', '+y', '-y', '+z', '-z')
+APPROACH_DISTANCE_M = 0.10      # a straight 10 cm approach: clear of the object with the fingers opened
 
 
 class GraspMessageError(ValueError):
@@ -34,12 +41,22 @@ def _joint_state(header: Header, names, positions) -> JointState:
     return JointState(header=header, name=list(names), position=[float(v) for v in positions])
 
 
+def approach_directions(grasps: GraspSet, hand_model) -> np.ndarray:
+    """Return each grasp's unit approach direction (N, 3): the way the palm faces, in the grasps' frame."""
+    import torch
+    with torch.no_grad():
+        axes = hand_model.approach_axis(hand_model.config_from_grasp_set(grasps)).double().cpu().numpy()
+    return axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
 def grasp_set_to_msg(grasps: GraspSet, joint_names, header: Header, request_id: str = '',
-                     pregrasp_theta: np.ndarray | None = None) -> GraspArray:
-    """Pack a GraspSet into a GraspArray stamped with ``header``."""
+                     pregrasp_theta: np.ndarray | None = None, hand_model=None,
+                     approach_distance_m: float = APPROACH_DISTANCE_M) -> GraspArray:
+    """Pack a GraspSet into a GraspArray stamped with ``header``; with ``hand_model``, the approach too."""
     spec = hand_spec(grasps.hand)
     extras = grasps.extras
     array = GraspArray(header=header, request_id=request_id)
+    directions = approach_directions(grasps, hand_model) if hand_model is not None and len(grasps) else None
     for i in range(len(grasps)):
         grasp = Grasp(id=i, hand_name=spec.name, hand_class=spec.class_id)
         grasp.pose.header = header
@@ -47,11 +64,24 @@ def grasp_set_to_msg(grasps: GraspSet, joint_names, header: Header, request_id: 
         grasp.posture = _joint_state(header, joint_names, grasps.theta[i])
         opened = pregrasp_theta[i] if pregrasp_theta is not None else grasps.theta[i]
         grasp.pregrasp_posture = _joint_state(header, joint_names, opened)
+        if directions is not None:
+            _fill_approach(grasp, header, grasps.rotation[i], grasps.translation[i], directions[i],
+                           approach_distance_m)
         _fill_quality(grasp.quality, extras, i)
         if 'id' in extras:
             grasp.id = int(extras['id'][i])
         array.grasps.append(grasp)
     return array
+
+
+def _fill_approach(grasp: Grasp, header: Header, rotation: np.ndarray, translation: np.ndarray,
+                   direction: np.ndarray, distance_m: float) -> None:
+    grasp.approach_direction.header = header
+    x, y, z = (float(v) for v in direction)
+    grasp.approach_direction.vector = Vector3(x=x, y=y, z=z)
+    grasp.approach_distance_m = float(distance_m)
+    grasp.pregrasp_pose.header = header
+    grasp.pregrasp_pose.pose = _pose_msg(rotation, np.asarray(translation) - distance_m * direction)
 
 
 def _fill_quality(quality, extras: dict, i: int) -> None:

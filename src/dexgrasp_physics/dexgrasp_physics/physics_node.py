@@ -185,7 +185,8 @@ class PhysicsNode(Node):
         target = self._target(cloud_msg, mesh_msg, grasps_msg.header.frame_id)
         result, _ = self._validator.validate(grasps, target)
         pregrasp = self._validator.hand_model(hand).pregrasp_theta(torch.as_tensor(result.theta)).numpy()
-        message = grasp_set_to_msg(result, joint_names, grasps_msg.header, grasps_msg.request_id, pregrasp)
+        message = grasp_set_to_msg(result, joint_names, grasps_msg.header, grasps_msg.request_id, pregrasp,
+                                   hand_model=self._validator.hand_model(hand))
         return message, result
 
     def _on_validate(self, request, response):

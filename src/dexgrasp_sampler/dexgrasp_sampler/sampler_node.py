@@ -116,8 +116,9 @@ class SamplerNode(Node):
                                      self.get_parameter('steps').value, seed, frame_id=cloud.header.frame_id,
                                      cloud_size=self.get_parameter('cloud_size').value or None)
         class_id = hand_spec(result.grasps.hand).class_id
-        joint_names = self.sampler.policy.hand_clouds.model(class_id).joint_names
-        return grasp_set_to_msg(result.grasps, joint_names, cloud.header, request_id, result.pregrasp_theta)
+        model = self.sampler.policy.hand_clouds.model(class_id)
+        return grasp_set_to_msg(result.grasps, model.joint_names, cloud.header, request_id,
+                                result.pregrasp_theta, hand_model=model)    # with the approach for an arm
 
     def _on_sample(self, request, response):
         started = time.perf_counter()
