@@ -30,6 +30,7 @@ setup(
             'plan_client = dexgrasp_selector.example_client:main',
             'benchmark_graph = dexgrasp_selector.graph_benchmark:main',
             'benchmark_reliability = dexgrasp_selector.reliability:main',
+            'evaluate_functional = dexgrasp_selector.functional_cli:main',
         ],
     },
 )

@@ -16,7 +16,7 @@ the process with one line naming it (``dexgrasp_hands.ros_node``).
 import sys
 import threading
 
-from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz, xyz_to_cloud
+from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz
 from dexgrasp_hands.ros_node import run_node, StartupParameterError
 from dexgrasp_msgs.msg import AffordanceMap
 from dexgrasp_msgs.srv import SegmentAffordance
@@ -27,7 +27,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
+from .maps import task_map_message
 from .segmenter import TEXT_MODES, AffordanceSegmenter, SegmentationError
+from .tasks import DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, TaskMatch, TaskRefused
 
 CLOUD_CHECK = CloudCheck()      # the limits every node shares (dexgrasp_hands.cloud_msgs)
 NODE_NAME = 'affordance_node'
@@ -95,8 +97,13 @@ class AffordanceNode(Node):
         self.declare_parameter('text_mode', 'nearest', ParameterDescriptor(
             description="'nearest': the closest training label is segmented; 'open': the text's own "
                         'embedding competes with the other labels (OpenAD open vocabulary)'))
-        self.declare_parameter('min_text_similarity', 0.35, ParameterDescriptor(
-            description='texts whose best cosine similarity to a trained affordance is lower are refused',
+        self.declare_parameter('min_task_similarity', DEFAULT_MIN_TASK_SIMILARITY, ParameterDescriptor(
+            description='a text is understood as the task (tasks.toml) with the most similar phrasing '
+                        'when the cosine similarity reaches this',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)]))
+        self.declare_parameter('min_text_similarity', DEFAULT_MIN_LABEL_SIMILARITY, ParameterDescriptor(
+            description='a text closer to a bare training label than to any task is taken as that label '
+                        'when its similarity reaches this; texts matching neither are refused',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)]))
         self.declare_parameter('cloud_topic', CLOUD_TOPIC, ParameterDescriptor(
             description='object cloud input of topic mode (SensorDataQoS); relative names resolve in the '
@@ -137,37 +144,26 @@ class AffordanceNode(Node):
             self.segmenter = segmenter
         return SetParametersResult(successful=True)
 
-    def _check_text(self, text: str):
-        """Return the label match of ``text`` or raise TextRefused saying why."""
-        text = (text or '').strip()
-        if not text:
-            raise TextRefused('text is empty; give an affordance such as "grasp", "pour" or "cut"')
-        match = self.segmenter.match(text)
-        minimum = self.get_parameter('min_text_similarity').value
-        if match.best_similarity < minimum:
-            nearest = ', '.join(f'{label} ({similarity:.2f})'
-                                for label, similarity in zip(match.labels, match.similarities))
-            raise TextRefused(f'text {text!r} matches no trained affordance well: best {nearest}; '
-                              f'need a cosine similarity of at least {minimum:.2f}')
-        return match
+    def _check_text(self, text: str) -> TaskMatch:
+        """Return the task ``text`` means or raise TextRefused naming the nearest tasks and labels."""
+        resolver = self.segmenter.resolver(self.get_parameter('min_task_similarity').value,
+                                           self.get_parameter('min_text_similarity').value)
+        try:
+            return resolver.resolve(text)
+        except TaskRefused as error:
+            raise TextRefused(str(error)) from error
 
     def _affordance_map(self, cloud: PointCloud2, text: str) -> tuple:
-        """Segment one cloud for one text; return (AffordanceMap, note) or raise a refusal."""
+        """Segment one cloud for one task text; return (AffordanceMap, note) or raise a refusal."""
         points = cloud_to_xyz(cloud, CLOUD_CHECK)
         with self._lock:
-            self._check_text(text)
+            task = self._check_text(text)
             threshold = float(self.get_parameter('threshold').value)
-            result = self.segmenter.segment(points, text, threshold, self.get_parameter('text_mode').value)
-        message = AffordanceMap()
-        message.header = cloud.header
-        message.label = text
-        message.cloud = xyz_to_cloud(points, cloud.header, extra_fields={'score': result.scores})
-        message.threshold = threshold
-        message.nearest_labels = list(result.match.labels)
-        message.nearest_similarities = [float(s) for s in result.match.similarities]
-        note = (f'{int(result.region.sum())} of {len(points)} points score >= {threshold:.2f} for {text!r} '
-                f'(nearest trained affordance {result.match.best_label}, similarity '
-                f'{result.match.best_similarity:.2f})')
+            mode = self.get_parameter('text_mode').value
+            result = self.segmenter.segment_task(points, text, threshold, mode, task)
+        message = task_map_message(result, points, cloud.header, text)
+        note = (f'{task.describe()}; {int(result.hold_region.sum())} hold and '
+                f'{int(result.free_region.sum())} free of {len(points)} points')
         return message, note
 
     def _on_segment(self, request, response):

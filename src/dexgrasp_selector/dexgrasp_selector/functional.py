@@ -9,12 +9,15 @@ cloud or one depth-camera view (hidden-point removal + range noise); the judge s
 
 * functional success = the chosen grasp is physically valid, it touches the object, at least half of its
   contact points are on the task's hold parts, and none is on a free part. Contact points are the
-  ground-truth surface points within ``JUDGE_CONTACT_M`` (5 mm, plain distance, so a finger hovering just
-  over the spout counts as blocking it) of the posed hand's surface, sampled densely. At 1 cm a whole-hand
-  grasp of a mug "touched" a third of its surface: that is proximity, not contact;
-* achievable = some valid candidate of the 64 is a functional success (what a perfect selector would get);
-* best-first = the task rule ranks 256 candidates on the cloud before any physics and the first valid one in
-  that order is chosen (validating 8 at a time, at most 64): more candidates for less physics;
+  ground-truth surface points whose aligned distance (the selector's contact rule, with the mesh's true
+  normals) to the densely sampled posed hand is under 1 cm: a finger hovering over the spout blocks it,
+  while the inner wall of a 4 mm mug wall behind a finger on the outer wall is not touched (plain distance
+  said it was, and failed every mug grasp for "pour");
+* achievable = some valid candidate of the N is a functional success (what a perfect selector would get);
+* both rules run best-first, as the planner does by default: the rule ranks 256 candidates on the cloud
+  before any physics and the first valid one in that order is chosen (validating 8 at a time, at most 64);
+  ``--validate-all N`` also validates the first N and selects among the valid ones (``task_all``,
+  ``paper_all``), and reports achievable;
 * task-dependent = for two tasks with different hold/free parts on the same candidates, the chosen grasps
   differ.
 
@@ -28,14 +31,12 @@ from pathlib import Path
 import time
 
 import numpy as np
-from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 import torch
 import trimesh
 
 from dexgrasp_affordance.data.procedural import make_object
 from dexgrasp_affordance.data.real import load_contactdb, sample_real
-from dexgrasp_affordance.data.shapes import sample_parts
 from dexgrasp_affordance.data.views import partial_view
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import AffordanceSegmenter
@@ -43,9 +44,10 @@ from dexgrasp_affordance.tasks import load_task_table, Task, TASK_REGION_THRESHO
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+from .selection import contact_regions, select_functional_grasp, select_task_grasp, SelectionConfig, \
+    SelectionError
 
-JUDGE_CONTACT_M = 0.005       # a ground-truth point this close to the posed hand's surface is in contact
+JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
 DENSE_POINTS = 6000           # ground-truth surface samples per object
 CLOUD_POINTS = 2048           # what the pipeline sees (a full cloud; a single view keeps what is visible)
@@ -56,7 +58,8 @@ PROCEDURAL_FAMILIES = ('mug', 'cup', 'teapot', 'kettle', 'pitcher', 'wine_glass'
                        'scissors', 'pan', 'saucepan', 'spray_bottle', 'flashlight', 'ladle', 'hammer')
 REAL_HELD_OUT = ('knife', 'water_bottle', 'flashlight', 'door_knob', 'toothpaste')
 VIEWS = ('full', 'single')
-MODES = ('task', 'paper', 'best_first')   # task / paper rule over 64 validated; task rule best-first over 256
+MODES = ('task', 'paper')                # the rules, both best-first (the planner's default validation)
+ALL_MODES = ('task_all', 'paper_all')    # the rules among all of the first --validate-all candidates
 
 
 @dataclass
@@ -67,6 +70,7 @@ class LabelledObject:
     mesh: trimesh.Trimesh
     points: np.ndarray       # (D, 3) ground-truth surface samples
     labels: np.ndarray       # (D,) indices into SEEN_LABELS
+    normals: np.ndarray = None   # (D, 3) the mesh's face normals at the samples
 
     def rotated(self, rotation: np.ndarray) -> 'LabelledObject':
         """Return the same object turned by ``rotation`` (3 x 3) about the origin."""
@@ -74,18 +78,22 @@ class LabelledObject:
         transform = np.eye(4)
         transform[:3, :3] = rotation
         mesh.apply_transform(transform)
-        return LabelledObject(self.name, mesh, (self.points @ rotation.T).astype(np.float32), self.labels)
+        return LabelledObject(self.name, mesh, (self.points @ rotation.T).astype(np.float32), self.labels,
+                              (self.normals @ rotation.T).astype(np.float32))
 
 
 def procedural_object(family: str, index: int, seed: int = 0) -> LabelledObject:
     """Held-out procedural object ``index`` of ``family`` (the evaluation split's generator)."""
     rng = np.random.default_rng([seed, 1, 5000 + index, PROCEDURAL_FAMILIES.index(family)])
     parts = make_object(family, rng)
-    points, labels = sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS)
-    mesh = trimesh.util.concatenate([mesh for mesh, _ in parts])
+    mesh = trimesh.util.concatenate([part for part, _ in parts])
+    face_labels = np.concatenate([np.full(len(part.faces), SEEN_LABELS.index(label))
+                                  for part, label in parts])
+    points, faces = trimesh.sample.sample_surface(mesh, DENSE_POINTS, seed=rng)
     centre = points.mean(axis=0)
     mesh.apply_translation(-centre)
-    return LabelledObject(f'procedural:{family}:{index}', mesh, points - centre, labels)
+    return LabelledObject(f'procedural:{family}:{index}', mesh, (points - centre).astype(np.float32),
+                          face_labels[faces], mesh.face_normals[faces].astype(np.float32))
 
 
 def real_object(name: str, seed: int = 0) -> LabelledObject:
@@ -94,7 +102,17 @@ def real_object(name: str, seed: int = 0) -> LabelledObject:
     mesh = load_contactdb(name)
     centre = points.mean(axis=0)
     mesh.apply_translation(-centre)
-    return LabelledObject(f'contactdb+{name}', mesh, (points - centre).astype(np.float32), labels)
+    points = (points - centre).astype(np.float32)
+    return LabelledObject(f'contactdb+{name}', mesh, points, labels, _face_normals(mesh, points))
+
+
+def _face_normals(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Return the normals of the faces nearest to ``points`` (Open3D: trimesh's query needs rtree)."""
+    import open3d as o3d
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
+    closest = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
+    return mesh.face_normals[closest['primitive_ids'].numpy()].astype(np.float32)
 
 
 def benchmark_objects(procedural_per_family: int = 1, real: bool = True, seed: int = 0) -> list:
@@ -150,15 +168,9 @@ def judge(obj: LabelledObject, task: Task, hand_points: np.ndarray, valid: np.nd
     """Judge K posed hands (K, M, 3) against the ground-truth parts; one Judgement per hand."""
     hold = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.hold])
     free = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.free])
-    tree = cKDTree(obj.points)
-    judgements = []
-    for hand, ok in zip(hand_points, valid):
-        touching = np.zeros(len(obj.points), dtype=bool)
-        for near in tree.query_ball_point(hand, JUDGE_CONTACT_M):
-            touching[near] = True
-        judgements.append(Judgement(bool(ok), int(touching.sum()), int((touching & hold).sum()),
-                                    int((touching & free).sum())))
-    return judgements
+    touching = contact_regions(obj.points, obj.normals, hand_points, SelectionConfig(JUDGE_CONTACT_M))
+    return [Judgement(bool(ok), int(t.sum()), int((t & hold).sum()), int((t & free).sum()))
+            for t, ok in zip(touching, valid)]
 
 
 @dataclass
@@ -169,13 +181,13 @@ class CaseResult:
     hand: str
     view: str
     task: str
-    valid_candidates: int
-    achievable: bool
-    chosen: dict = field(default_factory=dict)     # task / paper / best_first -> candidate index (-1: none)
+    valid_candidates: int                          # of the --validate-all candidates
+    achievable: bool                               # None without --validate-all
+    chosen: dict = field(default_factory=dict)     # task / paper [/ task_all / paper_all] -> index (-1: none)
     success: dict = field(default_factory=dict)    # mode -> functional success
     detail: dict = field(default_factory=dict)     # mode -> judgement fields
     understood: str = ''
-    validated: int = 0                             # candidates best-first validated before its choice
+    validated: dict = field(default_factory=dict)  # rule -> candidates best-first validated for its choice
     seconds: float = 0.0
     hands: dict = field(default_factory=dict, repr=False)   # mode -> chosen posed hand (M, 3), for renders
 
@@ -231,13 +243,13 @@ class _Verdicts:
 class FunctionalBenchmark:
     """The models and the physics, loaded once; ``run_case`` does one (object, hand, view).
 
-    Two validation orders on the same sampled candidates: ``all`` validates the first ``candidates`` and
-    selects among the valid ones (task and paper rules); ``best_first`` ranks all ``best_first_candidates``
-    by the task rule on the cloud before any physics, validates them in that order ``batch`` at a time and
-    takes the first valid one.
+    Both rules run best-first: the rule ranks all ``best_first_candidates`` on the cloud before any physics,
+    they are validated in that order ``batch`` at a time and the first valid one is taken. With
+    ``candidates`` > 0 the first ``candidates`` are also all validated and each rule selects among the valid
+    ones (``task_all``, ``paper_all``), and achievable is measured.
     """
 
-    def __init__(self, physics: str = 'mesh', candidates: int = 64, seed: int = 0, workers: int = 2,
+    def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
                  max_validated: int = 64):
         """Load the sampler, the affordance network and the physics validator."""
@@ -282,14 +294,17 @@ class FunctionalBenchmark:
         results = []
         for task in afforded_tasks(obj, self.tasks):
             segmentation = self.segmenter.segment_task(cloud, task_text(task))
-            everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
-            case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()),
-                              any(j.success for j in everyone), understood=segmentation.task.task.name)
-            for mode in ('task', 'paper'):
-                case.chosen[mode] = self._choose(mode, cloud, normals, segmentation, verdicts.hands_of(first),
-                                                 verdicts.valid[first])
-            case.chosen['best_first'], case.validated = self._best_first(cloud, normals, segmentation,
-                                                                         unvalidated_hands, verdicts)
+            case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
+                              understood=segmentation.task.task.name)
+            for rule in MODES:
+                case.chosen[rule], case.validated[rule] = self._best_first(rule, cloud, normals, segmentation,
+                                                                           unvalidated_hands, verdicts)
+            if len(first):
+                everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
+                case.achievable = any(j.success for j in everyone)
+                for rule, mode in zip(MODES, ALL_MODES):
+                    case.chosen[mode] = self._choose(rule, cloud, normals, segmentation,
+                                                     verdicts.hands_of(first), verdicts.valid[first])
             for mode, index in case.chosen.items():
                 judgement = judge(obj, task, verdicts.judged_of([index]), verdicts.true_valid[[index]])[0] \
                     if index >= 0 else Judgement(False, 0, 0, 0)
@@ -320,10 +335,10 @@ class FunctionalBenchmark:
         return select_task_grasp(cloud, normals, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD,
                                  hands, self.config)
 
-    def _best_first(self, cloud, normals, segmentation, hands, verdicts) -> tuple:
+    def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts) -> tuple:
         """(chosen index or -1, candidates validated): rank before physics, validate in order, first valid."""
         try:
-            order = self._rank('task', cloud, normals, segmentation, hands).order
+            order = self._rank(rule, cloud, normals, segmentation, hands).order
         except SelectionError:
             return -1, 0
         order = order[:self.max_validated]
@@ -348,24 +363,29 @@ def load_results(path: Path) -> list:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+def modes_in(rows: list) -> tuple:
+    """Return the modes the rows carry, in report order."""
+    present = {mode for r in rows for mode in r['success']}
+    return tuple(mode for mode in MODES + ALL_MODES if mode in present)
+
+
 def summarize(rows: list, hands=HAND_NAMES) -> dict:
-    """Functional success (task and paper rules), achievable, per (view, hand), with five-hand means."""
-    table = {}
+    """Functional success per mode, achievable, validations, per (view, hand), with five-hand means."""
+    table, modes = {}, modes_in(rows)
     for view in VIEWS:
-        for hand in list(hands) + ['mean']:
-            subset = [r for r in rows if r['view'] == view and (hand == 'mean' or r['hand'] == hand)]
+        for hand in hands:
+            subset = [r for r in rows if r['view'] == view and r['hand'] == hand]
             if not subset:
                 continue
-            if hand == 'mean':
-                per_hand = [table[(view, h)] for h in hands if (view, h) in table]
-                table[(view, 'mean')] = {key: float(np.mean([p[key] for p in per_hand]))
-                                         for key in MODES + ('achievable', 'cases', 'validated')}
-                continue
-            table[(view, hand)] = {mode: 100.0 * np.mean([r['success'][mode] for r in subset])
-                                   for mode in MODES}
-            table[(view, hand)].update(achievable=100.0 * np.mean([r['achievable'] for r in subset]),
-                                       cases=len(subset),
-                                       validated=float(np.mean([r['validated'] for r in subset])))
+            entry = {mode: 100.0 * np.mean([r['success'][mode] for r in subset]) for mode in modes}
+            achievable = [r['achievable'] for r in subset if r['achievable'] is not None]
+            entry.update(achievable=100.0 * np.mean(achievable) if achievable else float('nan'),
+                         cases=len(subset),
+                         validated=float(np.mean([r['validated']['task'] for r in subset])))
+            table[(view, hand)] = entry
+        per_hand = [table[(view, h)] for h in hands if (view, h) in table]
+        if per_hand:
+            table[(view, 'mean')] = {key: float(np.mean([p[key] for p in per_hand])) for key in per_hand[0]}
     return table
 
 
@@ -380,7 +400,7 @@ def task_dependence(rows: list, tasks: dict) -> dict:
         for r in rows:
             if r['view'] == view:
                 groups.setdefault((r['object'], r['hand']), []).append(r)
-        for mode in MODES:
+        for mode in modes_in(rows):
             differ = pairs = 0
             for cases in groups.values():
                 for i, a in enumerate(cases):
@@ -400,10 +420,9 @@ def per_task(rows: list) -> dict:
     """Functional success per (task, view) for both rules, pooled over hands and objects."""
     out = {}
     for r in rows:
-        entry = out.setdefault((r['task'], r['view']), {mode: [] for mode in MODES + ('achievable',)})
-        for mode in MODES:
-            entry[mode].append(r['success'][mode])
-        entry['achievable'].append(r['achievable'])
+        entry = out.setdefault((r['task'], r['view']), {mode: [] for mode in r['success']})
+        for mode in r['success']:
+            entry.setdefault(mode, []).append(r['success'][mode])
     return {key: {k: 100.0 * np.mean(v) for k, v in value.items()} | {'cases': len(value['task'])}
             for key, value in out.items()}
 

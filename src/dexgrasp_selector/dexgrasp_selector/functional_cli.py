@@ -3,7 +3,7 @@
 Usage::
 
     evaluate_functional --out src/dexgrasp_selector/reports/functional            # full and single views
-    evaluate_functional --out OUT --hands allegro --views full --procedural-per-family 1 --no-real   # quick
+    evaluate_functional --out OUT --hands allegro --views full --objects mug knife --no-real   # quick
 
 Results go to ``OUT/results.jsonl`` one (object, hand, view, task) per line as they come; a rerun skips the
 (object, hand, view) already there, so a killed run resumes. ``OUT/report.md`` has the tables and
@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from .functional import (benchmark_objects, case_key, FunctionalBenchmark, JUDGE_CONTACT_M, load_results,
-                         per_task, random_rotation, summarize, task_dependence, VIEWS)
+                         modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
 
 
 def parse_args(argv=None):
@@ -31,10 +31,12 @@ def parse_args(argv=None):
     parser.add_argument('--views', nargs='+', default=list(VIEWS), choices=VIEWS)
     parser.add_argument('--physics', choices=('mesh', 'cloud'), default='mesh',
                         help='validate on the true mesh (default) or on the collision model of the cloud')
-    parser.add_argument('--candidates', type=int, default=64,
-                        help='sampled and all validated (rules task, paper)')
     parser.add_argument('--best-first-candidates', type=int, default=256,
-                        help='sampled for best-first (ranked before physics, validated in order)')
+                        help='sampled per (object, hand, view); each rule ranks them before physics and '
+                             'takes the first valid one')
+    parser.add_argument('--validate-all', type=int, default=0, metavar='N',
+                        help='also validate the first N candidates and select among the valid ones '
+                             '(task_all, paper_all), and measure achievable (N physics tests per case)')
     parser.add_argument('--procedural-per-family', type=int, default=1)
     parser.add_argument('--no-real', action='store_true', help='leave out the held-out ContactDB meshes')
     parser.add_argument('--objects', nargs='*', default=None,
@@ -62,7 +64,7 @@ def main(argv=None) -> int:
             if case_key(o.name, hand, view) not in done]
     print(f'{len(objects)} objects, {len(jobs)} (object, hand, view) to run, {len(done)} done before',
           flush=True)
-    bench = FunctionalBenchmark(args.physics, args.candidates, args.seed, args.workers,
+    bench = FunctionalBenchmark(args.physics, args.validate_all, args.seed, args.workers,
                                 args.affordance_checkpoint, args.best_first_candidates)
     started = time.time()
     renders = []
@@ -92,41 +94,45 @@ def hash_seed(*parts) -> int:
     return zlib.crc32('|'.join(str(p) for p in parts).encode()) & 0x7FFFFFFF
 
 
+MODE_TITLES = {'task': 'task rule', 'paper': 'paper rule', 'task_all': 'task rule, all validated',
+               'paper_all': 'paper rule, all validated'}
+
+
 def write_report(args, rows: list, tasks: dict, renders: list) -> None:
-    """report.md with the tables; renders of chosen grasps (task vs paper rule)."""
+    """Write report.md with the tables, and renders of chosen grasps (task vs paper rule)."""
     table = summarize(rows)
-    lines = ['# Functional benchmark', '',
-             f'`evaluate_functional --out {args.out} --physics {args.physics} --candidates {args.candidates}'
-             f' --best-first-candidates {args.best_first_candidates} --procedural-per-family '
-             f'{args.procedural_per_family}{" --no-real" if args.no_real else ""}`'
-             f' (seed {args.seed}); objects never trained on, randomly rotated; physics judged on the true '
-             'mesh'
-             f'{" (the pipeline validated on the cloud)" if args.physics == "cloud" else ""}.', '',
-             'Functional success: valid, touching, at least half of the contact points (ground-truth '
-             f'surface within {JUDGE_CONTACT_M * 1000:.0f} mm of the posed hand) on hold parts, none on a '
-             'free part. '
-             'Achievable: some valid candidate is a functional success. Percent of (object, task) cases.', '',
-             '| view | hand | cases | task rule, 64 validated | paper rule, 64 validated | '
-             f'achievable in the 64 | task rule best-first of {args.best_first_candidates} | '
-             'validated by best-first |',
-             '|---|---|---:|---:|---:|---:|---:|---:|']
+    modes = modes_in(rows)
+    command = (f'evaluate_functional --out {args.out} --physics {args.physics} --best-first-candidates '
+               f'{args.best_first_candidates} --validate-all {args.validate_all} --procedural-per-family '
+               f'{args.procedural_per_family}{" --no-real" if args.no_real else ""} --seed {args.seed}')
+    lines = ['# Functional benchmark', '', f'`{command}`', '',
+             'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
+             'meshes), randomly rotated; the pipeline sees a full cloud or one camera view; physics '
+             + ('on the true mesh.' if args.physics == 'mesh' else
+                'on the collision model of the cloud, the chosen grasp re-judged on the true mesh.'), '',
+             'Functional success: physically valid, touching, at least half of its contact points '
+             f'(ground-truth points within {JUDGE_CONTACT_M * 1000:.0f} mm aligned distance of the hand) '
+             'on hold parts, none on a free part. Both rules run best-first over the same '
+             f'{args.best_first_candidates} sampled candidates. Percent of (object, task) cases.', '',
+             '| view | hand | cases | ' + ' | '.join(MODE_TITLES[m] for m in modes)
+             + ' | achievable | validated (task rule) |',
+             '|---|---|---:|' + '---:|' * (len(modes) + 2)]
     for (view, hand), entry in table.items():
         bold = '**' if hand == 'mean' else ''
-        lines.append(f'| {view} | {bold}{hand}{bold} | {entry["cases"]:.0f} | '
-                     f'{bold}{entry["task"]:.1f}{bold} | {entry["paper"]:.1f} | {entry["achievable"]:.1f} | '
-                     f'{bold}{entry["best_first"]:.1f}{bold} | {entry["validated"]:.1f} |')
+        cells = ' | '.join(f'{bold}{entry[m]:.1f}{bold}' for m in modes)
+        lines.append(f'| {view} | {bold}{hand}{bold} | {entry["cases"]:.0f} | {cells} | '
+                     f'{entry["achievable"]:.1f} | {entry["validated"]:.1f} |')
     lines += ['', '## Does the task change the grasp?', '',
               'Pairs of tasks with different hold/free parts on the same candidates whose chosen grasps '
-              'differ.',
-              '', '| view | rule | differ | pairs |', '|---|---|---:|---:|']
+              'differ.', '', '| view | rule | differ | pairs |', '|---|---|---:|---:|']
     for (view, mode), (share, pairs) in task_dependence(rows, tasks).items():
-        lines.append(f'| {view} | {mode} | {share:.1f} % | {pairs} |')
+        lines.append(f'| {view} | {MODE_TITLES[mode]} | {share:.1f} % | {pairs} |')
     lines += ['', '## Per task (all hands and objects)', '',
-              '| task | view | cases | task rule | paper rule | achievable | best-first |',
-              '|---|---|---:|---:|---:|---:|---:|']
+              '| task | view | cases | ' + ' | '.join(MODE_TITLES[m] for m in modes) + ' |',
+              '|---|---|---:|' + '---:|' * len(modes)]
     for (task, view), entry in sorted(per_task(rows).items()):
-        lines.append(f'| {task} | {view} | {entry["cases"]} | {entry["task"]:.1f} | {entry["paper"]:.1f} | '
-                     f'{entry["achievable"]:.1f} | {entry["best_first"]:.1f} |')
+        cells = ' | '.join(f'{entry[m]:.1f}' for m in modes)
+        lines.append(f'| {task} | {view} | {entry["cases"]} | {cells} |')
     failures = {}
     for r in rows:
         if not r['success']['task']:
@@ -134,7 +140,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
             reason = 'no valid candidate' if r['chosen']['task'] < 0 else 'touches a free part' \
                 if d['free_contacts'] else 'mostly off the hold parts' if d['contacts'] else 'no contact'
             failures[reason] = failures.get(reason, 0) + 1
-    lines += ['', '## Why the task rule (64 validated) failed', '', '| reason | cases |', '|---|---:|']
+    lines += ['', '## Why the task rule failed', '', '| reason | cases |', '|---|---:|']
     lines += [f'| {reason} | {n} |' for reason, n in sorted(failures.items(), key=lambda item: -item[1])]
     if renders:
         (args.out / 'renders').mkdir(exist_ok=True)
@@ -144,7 +150,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
             render_case(obj, case, tasks[case.task], args.out / name)
             lines.append(f'![{case.object} {case.hand} {case.view} {case.task}]({name})')
     (args.out / 'report.md').write_text('\n'.join(lines) + '\n')
-    print('\n'.join(lines[:12 + len(table)]), flush=True)
+    print('\n'.join(lines[:10 + len(table)]), flush=True)
 
 
 def render_case(obj, case, task, path: Path) -> None:
@@ -158,7 +164,7 @@ def render_case(obj, case, task, path: Path) -> None:
     colours = np.where(free[:, None], [[0.85, 0.15, 0.15]], np.where(hold[:, None], [[0.2, 0.7, 0.2]],
                                                                      [[0.75, 0.75, 0.75]]))
     figure = plt.figure(figsize=(10, 5))
-    for panel, mode in enumerate(('task', 'paper')):  # the two rules on the same 64 candidates
+    for panel, mode in enumerate(('task', 'paper')):  # the two rules on the same candidates
         axis = figure.add_subplot(1, 2, panel + 1, projection='3d')
         axis.scatter(*obj.points.T, s=1, c=colours)
         if mode in case.hands:

@@ -144,14 +144,18 @@ def describe(response) -> str:
         f'physics: valid={quality.physics_valid} max displacement '
         f'{max(quality.displacement_m, default=0) * 1000:.1f} mm, '
         f'penetration {quality.max_penetration_m * 1000:.1f} mm',
-        f'function: affordance distance {quality.affordance_distance_m * 1000:.1f} mm, '
-        f'{quality.contact_points} contact points, score {quality.score:.3f}',
+        f'function: task {response.affordance_map.task or "-"}; {quality.contact_points} contact points, '
+        f'{quality.hold_contact_points} on hold parts, {quality.free_points_touched} free points within the '
+        f'margin; distance to the target region {quality.affordance_distance_m * 1000:.1f} mm',
         f'{len(response.candidates.grasps)} valid candidates; timings: {timings}',
     ])
 
 
 def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
-    """PNG: the affordance heat map beside the chosen grasp with its contact region."""
+    """PNG: the task's hold (green) and free (red) regions beside the chosen grasp on them.
+
+    A map without task fields (an older affordance node) is drawn as the paper's affordance heat map.
+    """
     from dexgrasp_hands import render
     from dexgrasp_hands.cloud_msgs import cloud_to_fields
     from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
@@ -160,19 +164,38 @@ def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     model = HandModel(response.best_grasp.hand_name, n_surface_points=512)
     grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
     config = model.config_from_grasp_set(grasps)
-    fields = cloud_to_fields(response.affordance_map.cloud)
-    scores = np.asarray(fields['score'])
-    figure, (heat_axis, grasp_axis) = render.new_figure(2, panel_size=5.0)
+    affordance = response.affordance_map
+    fields = cloud_to_fields(affordance.cloud)
     map_points = np.stack([fields['x'], fields['y'], fields['z']], axis=-1)
-    heat_axis.scatter(*map_points.T, c=scores, cmap='coolwarm', vmin=0, vmax=1, s=3)
-    render.set_equal_axes(heat_axis, map_points)
-    heat_axis.set_title(f'affordance "{response.affordance_map.label}" (threshold '
-                        f'{response.affordance_map.threshold:.2f})', fontsize=9)
-    region = map_points[scores >= response.affordance_map.threshold]
-    render.draw_hand(grasp_axis, model, config, object_points=cloud_points, highlight=region,
-                     show_points=False,
-                     title=f'best grasp: {model.spec.display_name} (black: affordance region), distance '
-                           f'{response.best_grasp.quality.affordance_distance_m * 1000:.1f} mm')
+    figure, (map_axis, grasp_axis) = render.new_figure(2, panel_size=5.0)
+    quality = response.best_grasp.quality
+    if 'hold' in fields:
+        free = np.asarray(fields['free']) >= affordance.task_threshold
+        hold = (np.asarray(fields['hold']) >= affordance.task_threshold) & ~free
+        colours = np.where(free[:, None], [[0.85, 0.15, 0.15]],
+                           np.where(hold[:, None], [[0.2, 0.65, 0.2]], [[0.7, 0.7, 0.7]]))
+        map_axis.scatter(*map_points.T, c=colours, s=3)
+        understood = f'"{affordance.label}" -> task {affordance.task} ({affordance.task_similarity:.2f})'
+        map_axis.set_title(f'{understood}\n'
+                           f'hold {", ".join(affordance.hold_labels)} (green); keep free '
+                           f'{", ".join(affordance.free_labels) or "nothing"} (red)', fontsize=8)
+        render.draw_hand(grasp_axis, model, config, object_points=map_points[~(hold | free)],
+                         show_points=False,
+                         title=f'best grasp: {model.spec.display_name}; {quality.hold_contact_points} of '
+                               f'{quality.contact_points} contacts on hold parts, '
+                               f'{quality.free_points_touched} free points within the margin')
+        grasp_axis.scatter(*map_points[hold].T, c=[[0.2, 0.65, 0.2]], s=2, depthshade=False)
+        grasp_axis.scatter(*map_points[free].T, c=[[0.85, 0.15, 0.15]], s=2, depthshade=False)
+    else:
+        scores = np.asarray(fields['score'])
+        map_axis.scatter(*map_points.T, c=scores, cmap='coolwarm', vmin=0, vmax=1, s=3)
+        map_axis.set_title(f'affordance "{affordance.label}" (threshold {affordance.threshold:.2f})',
+                           fontsize=9)
+        render.draw_hand(grasp_axis, model, config, object_points=cloud_points, show_points=False,
+                         highlight=map_points[scores >= affordance.threshold],
+                         title=f'best grasp: {model.spec.display_name} (black: affordance region), distance '
+                               f'{quality.affordance_distance_m * 1000:.1f} mm')
+    render.set_equal_axes(map_axis, map_points)
     render.save_figure(figure, path)
 
 

@@ -28,8 +28,8 @@ from visualization_msgs.msg import MarkerArray
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from dexgrasp_hands.ros_node import check_startup_parameters, run_node
 from .markers import plan_markers
-from .planner import PlanError, Planner, PlanSettings
-from .selection import SelectionConfig
+from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
+from .selection import SelectionConfig, SELECTION_MODES
 
 EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight stays below it
 # A burst of requests waits in the service's DDS queue until a thread takes it; at the default depth of 10 the
@@ -66,7 +66,19 @@ PARAMETERS = {
     'max_plans_in_flight': (4, _integer('plans run at once; one more is refused at once ("busy"); below the '
                                         f'executor\'s {EXECUTOR_THREADS} threads', 1, EXECUTOR_THREADS - 2)),
     'peer_lost_s': (0.25, _float('a stage fails once its peer service has had no server this long',
-                                0.0, 60.0)),
+                                 0.0, 60.0)),
+    'selection_mode': ('task', ParameterDescriptor(description=(
+        "'task': hold the task's hold parts and keep its free parts free (pour: handle or body, spout and "
+        "rim free); 'paper': the paper's rule, contact nearest the text's own region (pour: on the spout)"),
+        additional_constraints=f'one of {SELECTION_MODES}')),
+    'free_margin_m': (0.015, _float('task mode: a hand point this close to a free part blocks it', 0.0, 0.1)),
+    'validation': ('best_first', ParameterDescriptor(description=(
+        "'best_first': rank the sampled grasps by the selection rule, validate them in that order "
+        "validate_batch at a time and stop at the first best_first_k valid ones; 'all': validate every "
+        'sampled grasp, then select'), additional_constraints=f'one of {VALIDATION_MODES}')),
+    'validate_batch': (8, _integer('best-first: grasps per physics call', 1, 1024)),
+    'best_first_k': (1, _integer('best-first: valid grasps to find before stopping', 1, 1024)),
+    'max_validated': (256, _integer('best-first: grasps validated at most before giving up', 1, 100000)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
     'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
@@ -148,10 +160,19 @@ class SelectorNode(Node):
             service_wait_s=value('service_wait_s'), max_plans_in_flight=value('max_plans_in_flight'),
             peer_lost_s=value('peer_lost_s'),
             affordance_threshold=value('affordance_threshold'),
-            selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m')))
+            selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m'),
+                                      mode=value('selection_mode'), free_margin_m=value('free_margin_m')),
+            validation=value('validation'), validate_batch=value('validate_batch'),
+            best_first_k=value('best_first_k'), max_validated=value('max_validated'))
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
+            if parameter.name == 'validation' and parameter.value not in VALIDATION_MODES:
+                return SetParametersResult(successful=False, reason=f'validation {parameter.value!r}: '
+                                                                    f'expected one of {VALIDATION_MODES}')
+            if parameter.name == 'selection_mode' and parameter.value not in SELECTION_MODES:
+                return SetParametersResult(successful=False, reason=f'selection_mode {parameter.value!r}: '
+                                                                    f'expected one of {SELECTION_MODES}')
             if parameter.name == 'hand':
                 try:
                     hand_spec(parameter.value)
