@@ -232,3 +232,24 @@ def test_the_example_plan_client_logs_an_arm_ready_grasp(graph, mug_points):
     assert "allegro grasp" in log and "in frame 'head_camera'" in log, log
     assert '1. pre-grasp: base link at' in log and '2. approach: 10 cm straight along' in log, log
     assert '3. grasp: base link at' in log, log
+
+
+def test_the_graph_lists_the_names_of_the_readme_node_table(graph):
+    """What `ros2 node list`, `ros2 service list` and `ros2 topic list` show for the launch file's graph."""
+    client, _, _ = graph
+    nodes = {'sampler_node', 'physics_node', 'affordance_node', 'selector_node'}
+    services = set(SERVICES) | {f'/dexgrasp/{node}/set_parameters' for node in nodes}
+    topics = {'/dexgrasp/object_cloud', '/dexgrasp/sampled_grasps', '/dexgrasp/grasp_candidates',
+              '/dexgrasp/validated_grasps', '/dexgrasp/affordance_node/text', '/dexgrasp/affordance_node/map',
+              '/dexgrasp/selector_node/affordance',
+              *(f'/dexgrasp/{node}/status' for node in nodes),
+              *(f'/dexgrasp/selector_node/{name}' for name in ('best_grasp', 'candidates', 'affordance_map',
+                                                               'markers'))}
+    listed = lambda: (set(client.node.get_node_names_and_namespaces()),  # noqa: E731
+                      {name for name, _ in client.node.get_service_names_and_types()},
+                      {name for name, _ in client.node.get_topic_names_and_types()})
+    want_nodes = {(node, '/dexgrasp') for node in nodes}
+    assert client.spin_until(lambda: want_nodes <= listed()[0] and services <= listed()[1]
+                             and topics <= listed()[2], 30.0), listed()
+    # the action's services live under /dexgrasp/plan_functional_grasp/_action/
+    assert '/dexgrasp/plan_functional_grasp/_action/send_goal' in listed()[1]
