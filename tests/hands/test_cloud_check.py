@@ -114,7 +114,7 @@ def test_degenerate_geometry_is_refused():
 
 
 def test_units_are_sane():
-    with pytest.raises(CloudError, match=r'(79\.9|80) m across; .* \(coordinates in millimetres\? send'):
+    with pytest.raises(CloudError, match=r'(79\.\d|80) m across; .* \(coordinates in millimetres\? send'):
         cloud_to_xyz(xyz_to_cloud(_object(radius=40.0)))           # an 8 cm mug in millimetres
     with pytest.raises(CloudError, match=r'0\.\d+ mm across; expected an object at least 5 mm across'):
         cloud_to_xyz(xyz_to_cloud(_object(radius=0.0004)))

@@ -86,7 +86,7 @@ def test_bad_requests_get_reasons_and_the_node_keeps_serving(node_client, cylind
     empty = _request(cylinder, _far())
     empty.grasps.grasps = []
     for request, expected in ((unknown, 'unknown hand'), (wrong_joints, 'missing'), (nan_cloud, 'NaN'),
-                              (flat_cloud, 'degenerate'), (empty, 'empty')):
+                              (flat_cloud, 'planar'), (empty, 'empty')):
         response = _call(node_client, request)
         assert not response.success and expected in response.message, response.message
     assert _call(node_client, _request(cylinder, _far())).success

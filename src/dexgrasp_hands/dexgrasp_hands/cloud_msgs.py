@@ -179,8 +179,9 @@ def check_object_points(points: np.ndarray, check: CloudCheck = DEFAULT_CHECK) -
                          f'{check.min_points} distinct points')
     extent = float((points.max(axis=0) - points.min(axis=0)).max())
     if extent > check.max_extent_m:
-        raise CloudError(f'cloud is {extent:.3g} m across; expected an object at most {check.max_extent_m:g} '
-                         'm across (coordinates in millimetres? send metres)')
+        raise CloudError(f'cloud is {extent:.3g} m across; expected one object at most '
+                         f'{check.max_extent_m:g} m across (coordinates in millimetres? send metres; a whole '
+                         'scene? crop the object)')
     if extent < check.min_extent_m:
         raise CloudError(f'cloud is {extent * 1000:.3g} mm across; expected an object at least '
                          f'{check.min_extent_m * 1000:g} mm across (scaled wrongly, or only noise?)')
