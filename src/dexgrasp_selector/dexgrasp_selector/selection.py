@@ -134,18 +134,22 @@ def affordance_region(scores: np.ndarray, threshold: float, what: str = 'afforda
     return mask
 
 
-def _chamfer_to(object_points, masks, counts, target_mask, config) -> np.ndarray:
+def _contacts_and_chamfer(object_points, object_normals, hand_points, target_mask, config) -> tuple:
+    """Return (contact masks, counts, Chamfer to the target, grasps with contact); raise when none touches."""
+    if len(hand_points) == 0:
+        raise SelectionError('no physically valid grasp to choose from')
+    masks = contact_regions(object_points, object_normals, hand_points, config)
+    counts = masks.sum(axis=1)
     target = object_points[target_mask]
     tree = cKDTree(target)
     chamfer = np.full(len(masks), np.inf)
     for k in np.flatnonzero(counts >= config.min_contact_points):
         chamfer[k] = chamfer_distance_m2(object_points[masks[k]], target, tree)
-    return chamfer
-
-
-def _no_contact(count: int, config: SelectionConfig) -> SelectionError:
-    return SelectionError(f'none of the {count} valid grasps touches the object: no object point within '
-                          f'{config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
+    with_contact = np.flatnonzero(np.isfinite(chamfer))
+    if len(with_contact) == 0:
+        raise SelectionError(f'none of the {len(hand_points)} valid grasps touches the object: no object '
+                             f'point within {config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
+    return masks, counts, chamfer, with_contact
 
 
 def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarray,
@@ -156,12 +160,8 @@ def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarra
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
     affordance_mask = affordance_region(affordance_scores, affordance_threshold)
-    masks = contact_regions(object_points, object_normals, hand_points, config)
-    counts = masks.sum(axis=1)
-    chamfer = _chamfer_to(object_points, masks, counts, affordance_mask, config)
-    with_contact = np.flatnonzero(np.isfinite(chamfer))
-    if len(with_contact) == 0:
-        raise _no_contact(len(hand_points), config)
+    masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
+                                                                 affordance_mask, config)
     order = with_contact[np.argsort(chamfer[with_contact], kind='stable')]
     return Selection(order, chamfer, counts, masks, affordance_mask)
 
@@ -182,12 +182,8 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
         np.asarray(free_scores) >= region_threshold
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
     hold_mask = affordance_region(np.where(free_mask, 0.0, hold_scores), region_threshold, 'hold')
-    masks = contact_regions(object_points, object_normals, hand_points, config)
-    counts = masks.sum(axis=1)
-    chamfer = _chamfer_to(object_points, masks, counts, hold_mask, config)
-    with_contact = np.flatnonzero(np.isfinite(chamfer))
-    if len(with_contact) == 0:
-        raise _no_contact(len(hand_points), config)
+    masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
+                                                                 hold_mask, config)
     hold_contacts = (masks & hold_mask).sum(axis=1)
     touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m)
     infeasible = ((touched > 0) | (hold_contacts < 1)).astype(np.int64)
