@@ -204,7 +204,8 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(prog='run_graph', description=__doc__.split('\n')[0])
     parser.add_argument('--affordance', default='pour')
     parser.add_argument('--hand', default='allegro')
-    parser.add_argument('--candidates', type=int, default=64)
+    parser.add_argument('--candidates', type=int, default=256,
+                        help='grasps to sample (best-first validates a few of them)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--cloud', type=Path, help='an .npz with "points" (N, 3); default: the shipped mug')
     parser.add_argument('--frame', default='object', help='frame_id of the cloud')

@@ -41,7 +41,7 @@ class PlanSettings:
     """Timeouts, limits and thresholds of a plan (node parameters)."""
 
     default_hand: str = 'allegro'
-    default_candidates: int = 64
+    default_candidates: int = 256
     max_candidates: int = 1024
     sample_timeout_s: float = 30.0
     validate_timeout_s: float = 120.0

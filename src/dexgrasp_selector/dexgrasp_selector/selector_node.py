@@ -55,7 +55,9 @@ def _integer(description: str, low: int, high: int) -> ParameterDescriptor:
 
 PARAMETERS = {
     'hand': ('allegro', ParameterDescriptor(description='hand when a request names none')),
-    'num_candidates': (64, _integer('grasps to sample when a request asks for 0', 1, 100000)),
+    # 256: best-first validates a few of them, so more candidates cost sampling time only (what
+    # evaluate_functional measures); with validation 'all' every one goes through physics.
+    'num_candidates': (256, _integer('grasps to sample when a request asks for 0', 1, 100000)),
     'max_candidates': (1024, _integer('largest num_candidates a request may ask for', 1, 100000)),
     'topic_seed': (-1, _integer('sampling seed of topic-pipeline plans; -1: random', -1, 2 ** 31 - 1)),
     'sample_timeout_s': (30.0, _float('seconds to wait for the sampler', 0.1, 3600.0)),
