@@ -532,13 +532,13 @@ def _children(pid: int) -> list:
     return kids + [g for k in kids for g in _children(k)]
 
 
-def peak_memory_mb(pid: int) -> float:
-    """Peak resident memory (VmHWM) of a process and its children, MB."""
+def peak_memory_mb(pid: int, field: str = 'VmHWM') -> float:
+    """Peak (VmHWM) or current (``field='VmRSS'``) resident memory of a process and its children, MB."""
     total = 0.0
     for process_id in [pid] + _children(pid):
         try:
             for line in Path(f'/proc/{process_id}/status').read_text().splitlines():
-                if line.startswith('VmHWM:'):
+                if line.startswith(f'{field}:'):
                     total += float(line.split()[1]) / 1024
         except FileNotFoundError:
             continue
@@ -596,9 +596,9 @@ class RunningGraph:
         """Return the log file of one node."""
         return self.log_dir / f'{name}.log'
 
-    def memory_mb(self) -> dict:
-        """Peak resident memory of every node with its workers, MB."""
-        return {name: peak_memory_mb(process.pid) for name, process, _ in self._graph.processes
+    def memory_mb(self, field: str = 'VmHWM') -> dict:
+        """Peak (or current, ``field='VmRSS'``) resident memory of every node with its workers, MB."""
+        return {name: peak_memory_mb(process.pid, field) for name, process, _ in self._graph.processes
                 if process.poll() is None}
 
     def stop(self) -> None:
@@ -689,10 +689,14 @@ def main(argv=None) -> int:
         services = set(args.services.split(','))
         cases = [case for case in corpus(points, grasps) if case.service in services]
         started = time.monotonic()
+        resident = [('start', graph.memory_mb('VmRSS'))]
         outcomes = run_corpus(runner, cases, args.case_timeout)
+        resident.append((f'after {len(cases)} corpus cases', graph.memory_mb('VmRSS')))
         print(f'corpus: {len(cases)} cases in {time.monotonic() - started:.0f} s', flush=True)
         concurrency = concurrent_plans(runner, points, args.concurrent, 600.0) if args.concurrent else {}
         load = steady_load(runner, points, args.load_period, args.load_duration) if args.load_duration else {}
+        if load:
+            resident.append((f'after {load["sent"]} more plans', graph.memory_mb('VmRSS')))
         memory = graph.memory_mb()
         peers = []
         if not args.no_dead_peer:
@@ -703,6 +707,9 @@ def main(argv=None) -> int:
             runner.spin_until(lambda: False, 2.0)
             peers.append(dead_peer(runner, points, signal.SIGKILL, timeout_s=args.kill_timeout))
         print(format_table(summarize(outcomes), concurrency, peers, memory, load))
+        for when, megabytes in resident:
+            print(f'resident memory {when}: '
+                  + ', '.join(f'{name} {mb:.0f} MB' for name, mb in megabytes.items()))
     finally:
         if runner is not None:
             runner.close()
