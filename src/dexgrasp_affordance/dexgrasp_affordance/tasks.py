@@ -166,7 +166,9 @@ class TaskResolver:
         alternatives = [(task.name, round(similarity, 3)) for task, similarity, _ in ranked[:4]]
         best_task = next((entry for entry in ranked if not entry[0].is_label), None)
         best_label = next((entry for entry in ranked if entry[0].is_label), None)
-        if best_task and best_task[1] >= self.min_task_similarity and best_task[1] >= best_label[1]:
+        # A tie (a label that is also a task's phrasing, such as "cut") goes to the task; the tolerance
+        # absorbs the rounding of two matrix products over the same embedding.
+        if best_task and best_task[1] >= self.min_task_similarity and best_task[1] >= best_label[1] - 1e-5:
             return TaskMatch(text, best_task[0], best_task[1], best_task[2], alternatives)
         if best_label and best_label[1] >= self.min_label_similarity:
             return TaskMatch(text, best_label[0], best_label[1], best_label[2], alternatives)
