@@ -115,6 +115,10 @@ def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sph
     assert list(task.order) == list(paper.order) and task.best == 1 and task.keeps_free
     with pytest.raises(SelectionError, match='hold region is empty'):
         select_task_grasp(sphere_cloud.points, sphere_cloud.normals, np.zeros_like(hold), None, 0.5, hands)
+    # No arg-max hold point, but some at least half as likely: the relaxed region, said so.
+    relaxed = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold * 0.6, None, 0.99, hands)
+    assert relaxed.hold_relaxed and relaxed.best == 1 and relaxed.affordance_mask.sum() == (hold > 0).sum()
+    assert not task.hold_relaxed
 
 
 def test_unknown_selection_mode_is_refused():

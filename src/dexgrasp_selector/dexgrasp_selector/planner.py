@@ -5,7 +5,7 @@ and never blocks the executor (the node runs a MultiThreadedExecutor and these c
 callback groups, so other threads deliver the responses). A missing or silent peer ends the plan with a
 message that names the stage and the service.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import threading
 import time
 
@@ -437,6 +437,9 @@ def _understood(affordance_map, mode: str) -> str:
 
 
 def _free_note(selection) -> str:
+    if selection.hold_relaxed:
+        return ('; no point has a hold label as its most likely label, so the hold region is the points '
+                'where one is at least half as likely' + _free_note(replace(selection, hold_relaxed=False)))
     if not selection.free_mask.any():
         return '; the task keeps nothing free'
     if selection.keeps_free:

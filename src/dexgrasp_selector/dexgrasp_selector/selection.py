@@ -22,6 +22,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 SELECTION_MODES = ('task', 'paper')
+# When no point has a hold label as its arg-max (a small handle the network calls wrap_grasp), the hold region
+# falls back to the points whose best hold label is at least half as likely as their winner; the selection
+# says so (``Selection.hold_relaxed``) instead of refusing.
+RELAXED_HOLD_THRESHOLD = 0.5
 
 
 class SelectionError(ValueError):
@@ -57,6 +61,7 @@ class Selection:
     free_touched: np.ndarray = None   # (K,) free-region points within the margin of the hand (task mode)
     free_mask: np.ndarray = None      # (N,) bool, the free region (task mode)
     mode: str = 'paper'
+    hold_relaxed: bool = False        # task mode: the hold region is the relaxed one (no hold arg-max point)
 
     @property
     def best(self) -> int:
@@ -181,7 +186,10 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     free_mask = np.zeros(len(object_points), dtype=bool) if free_scores is None else \
         np.asarray(free_scores) >= region_threshold
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
-    hold_mask = affordance_region(np.where(free_mask, 0.0, hold_scores), region_threshold, 'hold')
+    hold_scores = np.where(free_mask, 0.0, hold_scores)
+    relaxed = not (hold_scores >= region_threshold).any()
+    hold_threshold = RELAXED_HOLD_THRESHOLD if relaxed else region_threshold
+    hold_mask = affordance_region(hold_scores, hold_threshold, 'hold')
     masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
                                                                  hold_mask, config)
     hold_contacts = (masks & hold_mask).sum(axis=1)
@@ -189,4 +197,5 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     infeasible = ((touched > 0) | (hold_contacts < 1)).astype(np.int64)
     keys = np.lexsort((chamfer[with_contact], touched[with_contact], infeasible[with_contact]))
     order = with_contact[keys]
-    return Selection(order, chamfer, counts, masks, hold_mask, hold_contacts, touched, free_mask, 'task')
+    return Selection(order, chamfer, counts, masks, hold_mask, hold_contacts, touched, free_mask, 'task',
+                     relaxed)
