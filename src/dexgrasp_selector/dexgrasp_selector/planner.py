@@ -262,7 +262,7 @@ class Planner:
         valid = [g for g in validated.grasps if g.quality.physics_valid]
         if not valid:
             reasons = _count_reasons(validated.grasps)
-            raise PlanError('select', f'none of the {len(validated.grasps)} sampled grasps passed the '
+            raise PlanError('select', f'none of the {len(validated.grasps)} validated grasps passed the '
                                       f'physics test ({reasons})')
         config = self.settings.selection
         selection = self._selection(hand_name, points, valid, validated.header, affordance_map)
