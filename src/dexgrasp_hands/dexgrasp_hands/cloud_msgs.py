@@ -165,6 +165,19 @@ def downsample_indices(n_points: int, max_points: int) -> np.ndarray:
     return np.sort(np.random.default_rng(DOWNSAMPLE_SEED).choice(n_points, max_points, replace=False))
 
 
+def extent_problem(points: np.ndarray, check: CloudCheck, what: str, too_big_hint: str,
+                   too_small_hint: str = '') -> str | None:
+    """Say why an object of these points (or vertices) is outside the shared size limits, or None."""
+    extent = float((points.max(axis=0) - points.min(axis=0)).max())
+    if extent > check.max_extent_m:
+        return (f'{what} is {extent:.3g} m across; expected {"one" if what == "cloud" else "an"} object at '
+                f'most {check.max_extent_m:g} m across ({too_big_hint})')
+    if extent < check.min_extent_m:
+        return (f'{what} is {extent * 1000:.3g} mm across; expected an object at least '
+                f'{check.min_extent_m * 1000:g} mm across{too_small_hint}')
+    return None
+
+
 def check_object_points(points: np.ndarray, check: CloudCheck = DEFAULT_CHECK) -> None:
     """Raise CloudError unless finite points (N, 3) in metres look like one graspable object."""
     if len(points) < check.min_points:
@@ -177,14 +190,10 @@ def check_object_points(points: np.ndarray, check: CloudCheck = DEFAULT_CHECK) -
     if distinct < check.min_points:
         raise CloudError(f'cloud has {len(points)} points but only {distinct} distinct; need at least '
                          f'{check.min_points} distinct points')
-    extent = float((points.max(axis=0) - points.min(axis=0)).max())
-    if extent > check.max_extent_m:
-        raise CloudError(f'cloud is {extent:.3g} m across; expected one object at most '
-                         f'{check.max_extent_m:g} m across (coordinates in millimetres? send metres; a whole '
-                         'scene? crop the object)')
-    if extent < check.min_extent_m:
-        raise CloudError(f'cloud is {extent * 1000:.3g} mm across; expected an object at least '
-                         f'{check.min_extent_m * 1000:g} mm across (scaled wrongly, or only noise?)')
+    problem = extent_problem(points, check, 'cloud', 'coordinates in millimetres? send metres; a whole '
+                             'scene? crop the object', ' (scaled wrongly, or only noise?)')
+    if problem:
+        raise CloudError(problem)
     centred = points.astype(np.float64) - points.mean(axis=0)
     spread = 2 * np.linalg.svd(centred, compute_uv=False) / np.sqrt(len(points))
     if spread[1] < check.min_thickness_m:

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 import trimesh
 
-from dexgrasp_hands.cloud_msgs import DEFAULT_CHECK
+from dexgrasp_hands.cloud_msgs import DEFAULT_CHECK, extent_problem
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import load_object
@@ -178,14 +178,9 @@ def _check_mesh_units(mesh: trimesh.Trimesh) -> None:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     if len(vertices) == 0 or not np.isfinite(vertices).all():
         raise ObjectInputError(f'mesh has {len(vertices)} vertices, some not finite; need a finite mesh')
-    extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
-    if extent > OBJECT_LIMITS.max_extent_m:
-        raise ObjectInputError(f'mesh is {extent:.3g} m across; expected an object at most '
-                               f'{OBJECT_LIMITS.max_extent_m:g} m across (vertices in millimetres? send '
-                               'metres)')
-    if extent < OBJECT_LIMITS.min_extent_m:
-        raise ObjectInputError(f'mesh is {extent * 1000:.3g} mm across; expected an object at least '
-                               f'{OBJECT_LIMITS.min_extent_m * 1000:g} mm across')
+    problem = extent_problem(vertices, OBJECT_LIMITS, 'mesh', 'vertices in millimetres? send metres')
+    if problem:
+        raise ObjectInputError(problem)
 
 
 def frame_offset(points: np.ndarray) -> np.ndarray:
