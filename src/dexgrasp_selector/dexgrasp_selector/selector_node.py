@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node
+from dexgrasp_hands.ros_node import check_startup_parameters, run_node
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
 from .selection import SelectionConfig, SELECTION_MODES
@@ -38,6 +38,9 @@ REQUEST_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 NODE_NAME = 'selector_node'
 SERVICE = 'plan_functional_grasp'     # the service and the action
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _float(description: str, low: float, high: float) -> ParameterDescriptor:
