@@ -17,7 +17,7 @@ import sys
 import threading
 
 from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz
-from dexgrasp_hands.ros_node import run_node, StartupParameterError
+from dexgrasp_hands.ros_node import CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC
 from dexgrasp_msgs.msg import AffordanceMap
 from dexgrasp_msgs.srv import SegmentAffordance
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -34,12 +34,8 @@ from .tasks import DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, Ta
 CLOUD_CHECK = CloudCheck()      # the limits every node shares (dexgrasp_hands.cloud_msgs)
 NODE_NAME = 'affordance_node'
 SERVICE = 'segment_affordance'
-CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
 TEXT_TOPIC = '~/text'
 MAP_TOPIC = '~/map'
-STATUS_TOPIC = '~/status'
-RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class TextRefused(ValueError):

@@ -19,7 +19,15 @@ import threading
 import time
 import traceback
 
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
 STARTUP_REFUSED_EXIT_CODE = 2
+# The naming rule every node shares: one object cloud topic (each node's cloud_topic parameter defaults to
+# it, relative so a namespace moves it), one status topic per node, results latched for a late RViz.
+CLOUD_TOPIC = 'object_cloud'
+STATUS_TOPIC = '~/status'
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 

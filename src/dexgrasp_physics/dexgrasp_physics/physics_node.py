@@ -17,7 +17,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 import torch
@@ -26,7 +26,7 @@ import trimesh
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import run_node, StartupParameterError
+from dexgrasp_hands.ros_node import CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import ValidateGrasps
 
@@ -38,12 +38,8 @@ from .validator import GraspInputError, PhysicsValidator
 
 NODE_NAME = 'physics_node'
 SERVICE = 'validate_grasps'
-CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
 CANDIDATES_TOPIC = 'grasp_candidates'
 VALIDATED_TOPIC = 'validated_grasps'
-STATUS_TOPIC = '~/status'
-RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
 

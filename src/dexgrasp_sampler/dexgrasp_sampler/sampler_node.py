@@ -13,12 +13,13 @@ import time
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data
 
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from dexgrasp_hands.ros_node import check_startup_parameters, run_node, StartupParameterError
+from dexgrasp_hands.ros_node import (
+    check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC)
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import SampleGrasps
 from sensor_msgs.msg import PointCloud2
@@ -29,11 +30,7 @@ from .sampler import default_checkpoint, GraspSampler, MAX_GRASPS, SampleRequest
 
 NODE_NAME = 'sampler_node'
 SERVICE = 'sample_grasps'
-CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
 GRASPS_TOPIC = 'sampled_grasps'
-STATUS_TOPIC = '~/status'
-RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _descriptor(text: str, kind: int, read_only: bool = False) -> ParameterDescriptor:

@@ -26,7 +26,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import check_startup_parameters, run_node
+from dexgrasp_hands.ros_node import check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
 from .selection import SelectionConfig, SELECTION_MODES
@@ -38,9 +38,6 @@ REQUEST_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 NODE_NAME = 'selector_node'
 SERVICE = 'plan_functional_grasp'     # the service and the action
-CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
-RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _float(description: str, low: float, high: float) -> ParameterDescriptor:
@@ -138,7 +135,7 @@ class SelectorNode(Node):
         self.candidates_publisher = self.create_publisher(GraspArray, '~/candidates', RESULT_QOS)
         self.affordance_publisher = self.create_publisher(AffordanceMap, '~/affordance_map', RESULT_QOS)
         self.markers_publisher = self.create_publisher(MarkerArray, '~/markers', RESULT_QOS)
-        self.status_publisher = self.create_publisher(String, '~/status', RESULT_QOS)
+        self.status_publisher = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
         peers = ', '.join(client.srv_name for client in clients.values())
         self.get_logger().info(f'ready: {self.resolve_service_name(self._service.srv_name)} (service and '
                                f'action); clouds from '
