@@ -20,6 +20,10 @@ from ros_harness import NodeProcess, RosClient
 DOMAIN_ID = 74
 NAMESPACE = '/dexgrasp'
 SHUTDOWN_LIMIT_S = 2.0
+# Workers of a SIGKILLed node end by themselves (they watch their parent every 0.2 s), but one still importing
+# MuJoCo when the node died acts only once its imports are done: seconds on a loaded machine. Generous on
+# purpose: the bug this guards against is workers that never go (they used to, when started that late).
+KILLED_WORKERS_LIMIT_S = 60.0
 PACKAGES = {'sampler_node': 'dexgrasp_sampler', 'physics_node': 'dexgrasp_physics',
             'affordance_node': 'dexgrasp_affordance', 'selector_node': 'dexgrasp_selector'}
 READY_WORDS = {'sampler_node': 'ready:', 'physics_node': 'serving', 'affordance_node': 'serving',
@@ -68,9 +72,10 @@ def _alive(pid: int) -> bool:
     return state != 'Z'
 
 
-def _wait_gone(pids, limit_s: float) -> float:
+def _wait_gone(pids, limit_s: float, grace_s: float = 3.0) -> float:
+    """Poll until every pid is gone or ``limit_s + grace_s`` passed; return the seconds waited."""
     started = time.monotonic()
-    while any(_alive(pid) for pid in pids) and time.monotonic() - started < limit_s + 3.0:
+    while any(_alive(pid) for pid in pids) and time.monotonic() - started < limit_s + grace_s:
         time.sleep(0.02)
     return time.monotonic() - started
 
@@ -168,7 +173,8 @@ def test_physics_workers_stop_with_the_node_on_sigint_twice(physics_with_workers
 def test_physics_workers_do_not_outlive_a_killed_node(physics_with_workers):
     node, workers, _ = physics_with_workers
     os.kill(node.process.pid, signal.SIGKILL)         # no close(): only the workers' own watch can end them
-    node.process.wait(timeout=5.0)
-    elapsed = _wait_gone(workers, SHUTDOWN_LIMIT_S)
-    assert not [pid for pid in workers if _alive(pid)], f'workers alive {elapsed:.1f} s after SIGKILL'
-    assert elapsed < SHUTDOWN_LIMIT_S
+    node.process.wait(timeout=30.0)
+    elapsed = _wait_gone(workers, KILLED_WORKERS_LIMIT_S, grace_s=0.0)
+    alive = [pid for pid in workers if _alive(pid)]
+    assert not alive, f'workers {alive} alive {elapsed:.1f} s after SIGKILL'
+    print(f'workers gone {elapsed:.2f} s after SIGKILL')
