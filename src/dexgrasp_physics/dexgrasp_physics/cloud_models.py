@@ -34,7 +34,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree, ConvexHull
 import trimesh
 
-from .collision import ConvexPieces
+from .pieces import ConvexPieces
 from .reconstruction import check_cloud, oriented_normals, reconstruct_mesh, ReconstructionError
 
 COLLISION_MODELS = ('auto', 'voxels', 'voxel-hulls', 'voxels-raw', 'convex-hull', 'poisson')

@@ -14,6 +14,8 @@ import numpy as np
 import open3d  # noqa: F401
 import trimesh
 
+from .pieces import ConvexPieces
+
 DEFAULT_CACHE_ENV = 'DEXGRASP_CACHE'
 MIN_PIECE_VOLUME_M3 = 1e-9   # CoACD can emit slivers; MuJoCo refuses meshes with no volume
 
@@ -35,19 +37,6 @@ class CoacdSettings:
     mcts_nodes: int = 10
     max_ch_vertex: int = 64          # MuJoCo's convex collision cost grows with hull vertices
     seed: int = 0
-
-
-@dataclass
-class ConvexPieces:
-    """Convex pieces (vertices (V, 3), faces (F, 3)) of one object, in the object's frame, and their hash."""
-
-    vertices: list
-    faces: list
-    mesh_hash: str
-
-    def __len__(self) -> int:
-        """Return the number of pieces."""
-        return len(self.vertices)
 
 
 def default_cache_dir() -> Path:

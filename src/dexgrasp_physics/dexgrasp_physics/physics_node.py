@@ -17,7 +17,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 import torch
@@ -26,7 +26,7 @@ import trimesh
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC
+from dexgrasp_hands.ros_node import run_node, StartupParameterError
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import ValidateGrasps
 
@@ -34,12 +34,16 @@ from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
 from .collision import DecompositionError
 from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
 from .reconstruction import ReconstructionError
-from .validator import GraspInputError, PhysicsValidator
+from .validator import DEFAULT_OBJECT_CACHE_SIZE, GraspInputError, PhysicsValidator
 
 NODE_NAME = 'physics_node'
 SERVICE = 'validate_grasps'
+CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
 CANDIDATES_TOPIC = 'grasp_candidates'
 VALIDATED_TOPIC = 'validated_grasps'
+STATUS_TOPIC = '~/status'
+RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
 
@@ -73,6 +77,8 @@ class PhysicsNode(Node):
                       'physics steps per 1/60 s control step (more: finer timestep, slower)')
         self._declare('workers', 0, 'simulation worker processes; 0 = one per CPU core')
         self._declare('cache_dir', '', 'where convex decompositions are cached; empty = ~/.cache/dexgrasp')
+        self._declare('object_cache_size', DEFAULT_OBJECT_CACHE_SIZE, 'prepared objects (reconstruction and '
+                      'convex pieces) kept in memory by content; the least recently used go first; 0: none')
         self._declare('collision_model', DEFAULT_COLLISION_MODEL, 'how an object cloud becomes a collision '
                       f'model: {", ".join(COLLISION_MODELS)} (dexgrasp_physics README)')
         self._declare('single_view', False, 'the cloud is one depth view in its camera frame: the frame '
@@ -114,7 +120,7 @@ class PhysicsNode(Node):
     def _current(self, overrides=None) -> dict:
         values = {name: self.get_parameter(name).value
                   for name in ('protocol', 'threshold_m', 'refinement', 'substeps', 'workers', 'cache_dir',
-                               'collision_model', 'single_view')}
+                               'collision_model', 'single_view', 'object_cache_size')}
         values.update(overrides or {})
         return values
 
@@ -129,8 +135,12 @@ class PhysicsNode(Node):
 
     def _make_validator(self, values: dict) -> PhysicsValidator:
         workers = int(values['workers']) or None
-        return PhysicsValidator(self._params(values), workers=workers, cache_dir=values['cache_dir'] or None,
-                                collision_model=values['collision_model'])
+        validator = PhysicsValidator(self._params(values), workers=workers,
+                                     cache_dir=values['cache_dir'] or None,
+                                     collision_model=values['collision_model'],
+                                     object_cache_size=values['object_cache_size'])
+        validator.pool.start()      # the workers import MuJoCo now, not during the first request
+        return validator
 
     def _refusal(self, values: dict) -> str | None:
         """Why these parameter values are refused (saying what is accepted), or None."""
@@ -138,6 +148,8 @@ class PhysicsNode(Node):
             return f'protocol {values["protocol"]!r}; expected one of {sorted(PROTOCOL_ACCELERATION)}'
         if int(values['workers']) < 0:
             return f'workers {values["workers"]}; expected >= 0'
+        if int(values['object_cache_size']) < 0:
+            return f'object_cache_size {values["object_cache_size"]}; expected >= 0 (0: keep none)'
         try:
             self._params(values)
         except ParameterError as error:
@@ -155,6 +167,7 @@ class PhysicsNode(Node):
             self._validator = self._make_validator(values)
         self._validator.params = params
         self._validator.collision_model = values['collision_model']
+        self._validator.objects.resize(values['object_cache_size'])
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ requests

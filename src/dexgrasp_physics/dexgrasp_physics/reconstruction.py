@@ -14,6 +14,7 @@ import trimesh
 MIN_POINTS = 64
 MIN_THICKNESS_M = 0.002        # a cloud thinner than this in its thinnest direction is a plane, not an object
 POISSON_DEPTH = 8
+POISSON_THREADS = 1              # deterministic (see _poisson)
 LOW_DENSITY_QUANTILE = 0.02    # Poisson vertices supported by almost no points are invented surface
 
 
@@ -65,7 +66,10 @@ def _as_trimesh(mesh: o3d.geometry.TriangleMesh) -> trimesh.Trimesh:
 
 def _poisson(cloud: o3d.geometry.PointCloud) -> tuple:
     """Return (trimmed, untrimmed) Poisson surfaces; the untrimmed one is closed but may balloon."""
-    mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=POISSON_DEPTH)
+    # One thread: Open3D's threaded solver sums in a varying order: the same cloud gave a slightly other
+    # surface each time (another decomposition, other verdicts: issue 29); one thread is as fast on 2 cores.
+    mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=POISSON_DEPTH,
+                                                                                n_threads=POISSON_THREADS)
     untrimmed = _as_trimesh(mesh)
     densities = np.asarray(densities)
     mesh.remove_vertices_by_mask(densities < np.quantile(densities, LOW_DENSITY_QUANTILE))

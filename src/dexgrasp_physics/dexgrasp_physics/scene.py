@@ -11,7 +11,7 @@ import numpy as np
 from dexgrasp_hands.hand_specs import hand_spec, VIRTUAL_JOINTS
 from dexgrasp_hands.mujoco_hand import hand_mjspec
 
-from .collision import ConvexPieces
+from .pieces import ConvexPieces
 from .params import hand_gains, PhysicsParams
 
 OBJECT_BODY = 'object'

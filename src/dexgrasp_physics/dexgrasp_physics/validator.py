@@ -10,6 +10,7 @@ Any frame: an object far from its frame's origin (a robot's base or map frame) i
 metres before anything is built (``frame_offset``), the grasps with it, and the results move back: objects
 at 0, 2, 5 or 100 m get the same verdicts, and one within 0.5 m of the origin is used exactly as given.
 """
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 import hashlib
 import time
@@ -24,9 +25,10 @@ from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import load_object
 
 from .cloud_models import check_model, cloud_collision_model, DEFAULT_COLLISION_MODEL
-from .collision import CoacdSettings, convex_pieces, ConvexPieces
+from .collision import CoacdSettings, convex_pieces, mesh_hash
 from .object_geometry import ObjectGeometry
 from .params import PhysicsParams
+from .pieces import ConvexPieces
 from .reconstruction import check_cloud
 from .refinement import refine_grasps
 from .workers import SimulationPool
@@ -38,6 +40,9 @@ NEAR_SURFACE_M = 0.01          # hand points farther out than this cannot be ins
 MAX_JOINT_RAD = 2 * np.pi       # no hand joint turns further: a larger angle is degrees or garbage
 OBJECT_LIMITS = DEFAULT_CHECK   # the object size limits every node shares
 MAX_GRASPS_PER_REQUEST = 1024  # = the selector's max_candidates and the sampler's MAX_GRASPS (minutes of CPU)
+# Prepared objects kept in memory (a robot sends the same cloud with every batch of a plan, and plans the same
+# object again): each holds a mesh, its distance queries and convex pieces, a few MB.
+DEFAULT_OBJECT_CACHE_SIZE = 16
 
 
 class GraspInputError(ValueError):
@@ -59,6 +64,39 @@ class PreparedObject:
     origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))   # where mesh's origin is, input frame
 
 
+class ObjectCache:
+    """The prepared objects by key, at most ``size``, the least recently used dropped first; counts hits."""
+
+    def __init__(self, size: int = DEFAULT_OBJECT_CACHE_SIZE):
+        """Start empty; ``size`` 0 keeps nothing (every request prepares its object again)."""
+        self.size = int(size)
+        self.hits = 0
+        self.misses = 0
+        self._entries = OrderedDict()
+
+    def get(self, key: str, make) -> 'PreparedObject':
+        """Return the entry of ``key``, made by ``make()`` (and kept) when it is not there."""
+        if key in self._entries:
+            self.hits += 1
+            self._entries.move_to_end(key)
+            return self._entries[key]
+        self.misses += 1
+        value = make()
+        self._entries[key] = value
+        self.resize(self.size)
+        return value
+
+    def resize(self, size: int) -> None:
+        """Keep at most ``size`` entries from now on, dropping the least recently used."""
+        self.size = int(size)
+        while len(self._entries) > self.size:
+            self._entries.popitem(last=False)
+
+    def __len__(self) -> int:
+        """Return how many objects are kept."""
+        return len(self._entries)
+
+
 @dataclass
 class ValidationDetails:
     """What the verdicts came from, per grasp, for plots and debugging."""
@@ -75,11 +113,14 @@ class PhysicsValidator:
 
     def __init__(self, params: PhysicsParams = PhysicsParams(), workers: int | None = None, cache_dir=None,
                  coacd: CoacdSettings = CoacdSettings(), collision_model: str = DEFAULT_COLLISION_MODEL,
-                 max_grasps: int = MAX_GRASPS_PER_REQUEST):
+                 max_grasps: int = MAX_GRASPS_PER_REQUEST,
+                 object_cache_size: int = DEFAULT_OBJECT_CACHE_SIZE):
         """Keep the settings; hand models, objects and worker processes are made when first needed.
 
         ``collision_model``: how a cloud becomes a collision model (``cloud_models.COLLISION_MODELS``);
-        ``max_grasps``: more grasps in one ``validate`` call are refused (GraspInputError) before any work.
+        ``max_grasps``: more grasps in one ``validate`` call are refused (GraspInputError) before any work;
+        ``object_cache_size``: prepared objects kept in memory (``ObjectCache``; the CoACD pieces are also
+        cached on disk in ``cache_dir``).
         """
         self.params = params
         self.max_grasps = int(max_grasps)
@@ -88,8 +129,7 @@ class PhysicsValidator:
         self.coacd = coacd
         self.pool = SimulationPool(workers)
         self._hands = {}
-        self._objects = {}
-        self._reconstructions = {}
+        self.objects = ObjectCache(object_cache_size)
 
     def close(self) -> None:
         """Stop the worker processes."""
@@ -103,14 +143,15 @@ class PhysicsValidator:
 
     def prepare_object(self, mesh: trimesh.Trimesh | None = None, cloud: np.ndarray | None = None,
                        viewpoint=None, collision_model: str | None = None) -> PreparedObject:
-        """Decompose ``mesh`` (or a collision model of ``cloud``); cached by the mesh's hash.
+        """Decompose ``mesh`` (or a collision model of ``cloud``), kept in ``self.objects``.
 
+        The key is the content: the mesh's vertices and faces, or the cloud's points with the collision model
+        and viewpoint, and the CoACD settings; a second request on the same object reconstructs and decomposes
+        nothing and gets the very same object (the same verdicts).
         ``viewpoint``: the camera position of a single-view ``cloud`` in its frame (None: a full cloud);
         ``collision_model``: default ``self.collision_model``.
         Raises ReconstructionError for an unusable cloud, DecompositionError for an unusable mesh.
         """
-        reconstruction = ''
-        pieces = None
         if mesh is None and cloud is None:
             raise ValueError('give an object mesh or a cloud to reconstruct one from')
         if mesh is None:
@@ -127,21 +168,27 @@ class PhysicsValidator:
                 viewpoint = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64) - offset
         if mesh is None:
             model = check_model(collision_model or self.collision_model)
-            digest = hashlib.sha256(np.ascontiguousarray(cloud).tobytes())
-            view = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64).tolist()
-            digest.update(repr((model, view)).encode())
-            key = digest.hexdigest()
-            if key not in self._reconstructions:    # a robot sends the same cloud with every batch
-                self._reconstructions[key] = cloud_collision_model(cloud, model, viewpoint)
-            built = self._reconstructions[key]
-            mesh, reconstruction, pieces = built.mesh, f'{model}:{built.method}', built.pieces
+            key = self._cloud_key(cloud, model, viewpoint)
+            prepared = self.objects.get(key, lambda: self._prepare_cloud(cloud, model, viewpoint))
+        else:
+            prepared = self.objects.get(f'mesh:{mesh_hash(mesh, self.coacd)}',
+                                        lambda: self._prepared(mesh, None, ''))
+        return replace(prepared, origin_m=offset) if offset.any() else prepared
+
+    def _cloud_key(self, cloud: np.ndarray, model: str, viewpoint) -> str:
+        digest = hashlib.sha256(np.ascontiguousarray(cloud, dtype=np.float64).tobytes())
+        view = None if viewpoint is None else np.asarray(viewpoint, dtype=np.float64).tolist()
+        digest.update(repr((model, view, self.coacd)).encode())
+        return f'cloud:{digest.hexdigest()}'
+
+    def _prepare_cloud(self, cloud: np.ndarray, model: str, viewpoint) -> PreparedObject:
+        built = cloud_collision_model(cloud, model, viewpoint)
+        return self._prepared(built.mesh, built.pieces, f'{model}:{built.method}')
+
+    def _prepared(self, mesh: trimesh.Trimesh, pieces: ConvexPieces | None, reconstruction: str):
         if pieces is None:          # a given mesh, or a model that leaves the cutting to CoACD
             pieces = convex_pieces(mesh, self.cache_dir, self.coacd)
-        if pieces.mesh_hash not in self._objects:
-            self._objects[pieces.mesh_hash] = PreparedObject(mesh, ObjectGeometry(mesh), pieces,
-                                                             reconstruction)
-        prepared = self._objects[pieces.mesh_hash]
-        return replace(prepared, origin_m=offset) if offset.any() else prepared
+        return PreparedObject(mesh, ObjectGeometry(mesh), pieces, reconstruction)
 
     def validate(self, grasps: GraspSet, target: PreparedObject, record_trajectories: bool = False,
                  params: PhysicsParams | None = None) -> tuple:

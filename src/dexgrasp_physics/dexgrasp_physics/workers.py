@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from .collision import ConvexPieces
+from .pieces import ConvexPieces
 from .params import PhysicsParams
 from .scene import GraspScene
 from .simulate import run_acceleration_test
@@ -42,7 +42,7 @@ def simulate_chunk(hand: str, joint_names: tuple, pieces: ConvexPieces, params: 
             for config, target in zip(configs, targets)]
 
 
-def _quiet_worker(parent_pid: int) -> None:
+def _quiet_worker() -> None:
     # One MuJoCo thread per process is the point; keep BLAS/torch from spawning more.
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     # Ctrl-C (or SIGINT to the node's process group) is the node's to handle; the node then closes the pool.
@@ -50,11 +50,12 @@ def _quiet_worker(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # A worker never outlives the process that started it, even one killed with SIGKILL (no close() then).
-    # The parent's pid comes from the parent: a worker still importing when the parent died would read the
-    # pid of its new parent (init) here, and watch that one for ever.
-    if os.getppid() != parent_pid:
-        os._exit(0)
-    threading.Thread(target=_exit_with_parent, args=(parent_pid,), name='watch-parent', daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name='watch-parent', daemon=True).start()
+
+
+def _started() -> int:
+    """Do nothing in a worker (SimulationPool.start): the call only makes the pool start its processes."""
+    return os.getpid()
 
 
 def _exit_with_parent(parent_pid: int) -> None:
@@ -94,20 +95,31 @@ class SimulationPool:
         if self.workers == 1 or n < 2:
             chunk = simulate_chunk(hand, tuple(joint_names), pieces, params, configs, targets, record)
             return PendingOutcomes([chunk])
-        if self._executor is None:
-            context = multiprocessing.get_context('spawn')
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker,
-                                                 initargs=(os.getpid(),))
         # A holding grasp costs the full 6 x 60 control steps, a dropped one a fraction of it: several small
         # chunks per worker keep both busy to the end (a chunk costs ~1 ms to send; scenes stay cached).
         bounds = np.linspace(0, n, min(n, self.workers * CHUNKS_PER_WORKER) + 1).astype(int)
+        return PendingOutcomes(self._submit([(simulate_chunk, hand, tuple(joint_names), pieces, params,
+                                              configs[a:b], targets[a:b], record)
+                                             for a, b in zip(bounds[:-1], bounds[1:]) if b > a]))
+
+    def start(self) -> None:
+        """Start the worker processes now and return at once, so that the first request does not wait.
+
+        Each imports MuJoCo (about half a second; seconds on a busy machine) while the node starts serving.
+        """
+        if self.workers > 1 and self._executor is None:
+            self._submit([(_started,)] * self.workers)
+
+    def _submit(self, calls: list) -> list:
+        """Submit ``(function, *arguments)`` calls to the workers (started on first use); return futures."""
+        if self._executor is None:
+            context = multiprocessing.get_context('spawn')
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker)
         # submit() starts the worker processes (on demand): they inherit this thread's blocked SIGINT, so a
         # Ctrl-C while a worker is still importing cannot end it with a KeyboardInterrupt traceback.
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            return PendingOutcomes([self._executor.submit(simulate_chunk, hand, tuple(joint_names), pieces,
-                                                          params, configs[a:b], targets[a:b], record)
-                                    for a, b in zip(bounds[:-1], bounds[1:]) if b > a])
+            return [self._executor.submit(*call) for call in calls]
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
