@@ -22,22 +22,25 @@ import os
 from pathlib import Path
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 import torch.distributed as dist
 
 from .config import ABLATIONS, ablation_config, DiffusionConfig, ModelConfig, SamplerConfig, TrainConfig
-from .dataset import load_training_data, TrainingData
 from .hand_cloud import hand_model
 from .model.normalizer import PoseNormalizer
 from .policy import MultiHandDiffuser
+
+if TYPE_CHECKING:   # the training data (and the Open3D it needs) is imported by train(), not by the node
+    from .dataset import TrainingData
 
 CHECKPOINT_FORMAT = 'dexgrasp_sampler_checkpoint'
 CHECKPOINT_VERSION = 1
 
 
-def fitted_normalizer(data: TrainingData) -> PoseNormalizer:
+def fitted_normalizer(data: 'TrainingData') -> PoseNormalizer:
     """Return a normalizer with the joint limits of the hands in ``data`` and its translation box."""
     from dexgrasp_hands.hand_specs import HAND_NAMES
     normalizer = PoseNormalizer()
@@ -144,7 +147,7 @@ def _warm_start_record(path, state: dict) -> dict:
 
 
 def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
-          data: TrainingData | None = None, progress: bool = True) -> dict:
+          data: 'TrainingData | None' = None, progress: bool = True) -> dict:
     """Run training; returns {'losses': [...], 'final': path}. Under torchrun every rank runs this."""
     distributed = int(os.environ.get('WORLD_SIZE', '1')) > 1
     if distributed and not dist.is_initialized():
@@ -156,7 +159,9 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     out_dir = Path(out_dir)
     tc = config.train
     torch.manual_seed(tc.seed)
-    data = data if data is not None else load_training_data(tc, config.model.object_points)
+    if data is None:
+        from .dataset import load_training_data
+        data = load_training_data(tc, config.model.object_points)
     policy = MultiHandDiffuser(config, fitted_normalizer(data)).to(device)
     ema = copy.deepcopy(policy).requires_grad_(False)
     optimizer = torch.optim.Adam(policy.network.parameters(), lr=tc.lr)
