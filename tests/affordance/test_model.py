@@ -83,3 +83,44 @@ def test_segmenter_scores_every_point_and_refuses_bad_input(tiny_checkpoint, rng
         segmenter.segment(np.full((100, 3), np.nan, np.float32), 'grasp')
     with pytest.raises(SegmentationError, match='need at least'):
         segmenter.segment(points[:3], 'grasp')
+
+
+def test_normals_start_at_zero_so_a_widened_network_computes_what_the_xyz_one_did(tiny_config, encoder):
+    from dataclasses import replace
+    from dexgrasp_affordance.train import widened_state
+    torch.manual_seed(0)
+    xyz_model = OpenAD(tiny_config.model).eval()
+    normals_model = OpenAD(replace(tiny_config.model, normals=True))
+    normals_model.load_state_dict(widened_state(xyz_model.state_dict(), normals_model.state_dict()))
+    normals_model.eval()
+    points = torch.rand(2, tiny_config.model.num_points, 3) - 0.5
+    normals = torch.nn.functional.normalize(torch.randn_like(points), dim=-1)
+    embeddings = torch.as_tensor(encoder.encode(['grasp', 'pourable', 'none']))
+    with torch.no_grad():
+        np.testing.assert_allclose(normals_model(torch.cat([points, normals], -1), embeddings).numpy(),
+                                   xyz_model(points, embeddings).numpy(), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match='reads 6 channels'):
+        normals_model(points, embeddings)
+
+
+def test_a_normals_network_trains_on_estimated_normals_and_segments(tmp_path, tiny_config, encoder, rng):
+    from dataclasses import replace
+    from dexgrasp_affordance.data.dataset import AugmentedLoader
+    from dexgrasp_affordance.train import text_cache_for_checkpoint
+    config = copy.deepcopy(tiny_config)
+    config.model = replace(config.model, normals=True)
+    clouds = procedural_set(config.data, 'train', 4, config.model.num_points, normals=True)
+    assert clouds.normals.shape == clouds.points.shape
+    np.testing.assert_allclose(np.linalg.norm(clouds.normals, axis=-1), 1.0, atol=1e-4)
+    inputs, _ = next(iter(AugmentedLoader(clouds, 2, seed=0)))
+    assert inputs.shape == (2, config.model.num_points, 6)
+    np.testing.assert_allclose(inputs[..., 3:].norm(dim=-1).numpy(), 1.0, atol=1e-4)   # rotated, stretched
+    path = tmp_path / 'normals.pt'
+    torch.manual_seed(0)
+    save_checkpoint(path, OpenAD(config.model), config, text_cache_for_checkpoint(encoder))
+    segmenter = AffordanceSegmenter(path)
+    points = rng.normal(size=(700, 3)).astype(np.float32) * 0.05
+    full = segmenter.segment(points, 'pour')
+    seen = segmenter.segment(points, 'pour', viewpoint=(0.0, 0.0, 1.0))
+    assert full.scores.shape == seen.scores.shape == (700,)
+    assert not np.array_equal(full.scores, seen.scores)    # the normals, and so the scores, follow the camera

@@ -1,11 +1,15 @@
 """The functional benchmark's judge, objects and summaries (no physics: the judge is pure geometry)."""
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from dexgrasp_affordance.labels import SEEN_LABELS
+from dexgrasp_affordance.segmenter import TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table
-from dexgrasp_selector.functional import (afforded_tasks, judge, Judgement, procedural_object, summarize,
-                                          task_dependence)
+from dexgrasp_hands.objects import estimate_normals, NORMAL_ORIENTATIONS
+from dexgrasp_selector.functional import (Ablation, afforded_tasks, judge, Judgement, procedural_object,
+                                          summarize, task_dependence)
+from dexgrasp_selector.selection import free_points_touched
 
 
 @pytest.fixture(scope='module')
@@ -55,3 +59,47 @@ def test_summaries_average_hands_and_count_task_dependent_choices():
     dependence = task_dependence(rows, load_task_table())
     assert dependence[('full', 'task')] == (100.0, 2) and dependence[('full', 'paper')] == (0.0, 2)
     assert not Judgement(True, 10, 4, 0).success and Judgement(True, 10, 5, 0).success
+
+
+def _free_mask(obj, task):
+    return np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.free])
+
+
+def test_free_space_normals_face_out_of_a_thin_walled_mug(mug):
+    """The inner wall faces the cavity: away-from-the-centroid gets it backwards, the free-space test not."""
+    cloud = mug.points[np.random.default_rng(0).choice(len(mug.points), 2048, replace=False)]
+    truth = mug.normals[cKDTree(mug.points).query(cloud)[1]]
+    agree = {orientation: ((estimate_normals(cloud, orientation=orientation) * truth).sum(axis=1) > 0).mean()
+             for orientation in NORMAL_ORIENTATIONS}
+    assert agree['free_space'] > 0.85 and agree['centroid'] < 0.7, agree
+    camera = np.array([0.0, 0.0, 0.5])
+    towards = estimate_normals(cloud, viewpoint=camera)
+    assert ((towards * (camera - cloud)).sum(axis=1) >= 0).all()
+    with pytest.raises(ValueError, match='normal orientation'):
+        estimate_normals(cloud, orientation='inward')
+
+
+def test_a_body_grasp_keeps_the_inside_free_by_aligned_distance(mug):
+    """A pad on the outer wall is 4 mm from the inner wall: plain distance blocks "pour", aligned not."""
+    free = _free_mask(mug, load_task_table()['pour'])
+    rim = mug.points[mug.labels == SEEN_LABELS.index('pourable')]
+    wall = np.flatnonzero((mug.labels == SEEN_LABELS.index('wrap_grasp'))
+                          & (cKDTree(rim).query(mug.points)[0] > 0.02))[:40]   # mid-wall, away from the rim
+    on_wall, on_rim = mug.points[wall] + 0.003 * mug.normals[wall], _pad_over(mug, 'pourable')
+    hands = np.stack([on_wall, on_rim])
+    aligned = free_points_touched(mug.points[free], hands, 0.015, mug.normals[free])
+    plain = free_points_touched(mug.points[free], hands, 0.015)
+    assert aligned[0] == 0 < plain[0]
+    assert aligned[1] > 0 and plain[1] > 0
+
+
+def test_the_oracle_ablation_gives_the_true_parts_and_unknown_choices_are_refused(mug):
+    task = load_task_table()['pour']
+    model = TaskSegmentation(None, None, np.zeros(len(mug.points)), np.zeros(len(mug.points)),
+                             np.zeros(len(mug.points)), 0.5)
+    oracle = Ablation(segmentation='oracle').segmentation_of(model, task, mug.labels)
+    np.testing.assert_array_equal(oracle.free > 0.5, _free_mask(mug, task))
+    assert (oracle.hold > 0.5).any() and not ((oracle.hold > 0.5) & (oracle.free > 0.5)).any()
+    assert Ablation().segmentation_of(model, task, mug.labels) is model
+    with pytest.raises(ValueError, match='normals'):
+        Ablation(normals='guessed')

@@ -19,6 +19,12 @@ class ModelConfig:
     width: int = 32                      # channel multiplier of the backbone
     embedding_dim: int = 384             # MiniLM sentence-embedding size
     initial_temperature: float = 0.07    # OpenAD/CLIP start for the learned softmax temperature
+    normals: bool = False                # per-point normals as input features (inner vs outer walls)
+
+    @property
+    def input_channels(self) -> int:
+        """Return the channels of a point the network reads: xyz, and the normal when it uses them."""
+        return 6 if self.normals else 3
 
     @classmethod
     def from_dict(cls, values: dict) -> 'ModelConfig':

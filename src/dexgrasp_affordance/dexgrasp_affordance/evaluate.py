@@ -26,11 +26,14 @@ from .segmenter import relative_scores
 from .train import predict_set
 
 
-def evaluation_sets(config, num_points: int, real_variants: int, procedural_count: int) -> dict:
-    """Return {name: CloudSet} for every (source, view) pair of the report."""
-    procedural = procedural_set(config.data, 'eval', procedural_count, num_points)
-    real_eval = real_set(config.data, config.data.real_eval, real_variants, num_points, 'eval')
-    real_train = real_set(config.data, config.data.real_train, max(2, real_variants // 2), num_points, 'eval')
+def evaluation_sets(config, num_points: int, real_variants: int, procedural_count: int,
+                    normals: bool = False) -> dict:
+    """Return {name: CloudSet} for every (source, view) pair of the report (with estimated normals)."""
+    procedural = procedural_set(config.data, 'eval', procedural_count, num_points, normals=normals)
+    real_eval = real_set(config.data, config.data.real_eval, real_variants, num_points, 'eval',
+                         normals=normals)
+    real_train = real_set(config.data, config.data.real_train, max(2, real_variants // 2), num_points, 'eval',
+                          normals=normals)
     sets = {}
     for source, clouds in (('procedural (held-out)', procedural), ('ContactDB (held-out)', real_eval),
                            ('ContactDB (training meshes)', real_train)):
@@ -93,7 +96,7 @@ def phrase_scores(model, clouds, encoder, device, threshold: float) -> dict:
         texts[slot] = phrase
         embeddings = torch.as_tensor(encoder.encode(texts), device=device)
         with torch.no_grad():
-            xyz = torch.as_tensor(subset.points, device=device)
+            xyz = torch.as_tensor(subset.inputs(normals=model.config.normals), device=device)
             probabilities = torch.softmax(model(xyz, embeddings), dim=-1)
         probabilities = probabilities.cpu().numpy()
         truth = subset.labels == target_index
@@ -175,10 +178,12 @@ def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_varian
     embeddings = {'seen': encoder.encode(SEEN_LABELS), 'unseen': encoder.encode(UNSEEN_SYNONYMS)}
     slots = synonym_slots(encoder)
     count = procedural_count or config.data.procedural_eval
-    sets = evaluation_sets(config, config.model.num_points, real_variants, count)
+    baseline_model = load_checkpoint(baseline, device)[0] if baseline is not None else None
+    # One set of clouds for both checkpoints; with normals if either reads them (an xyz network ignores them).
+    normals = config.model.normals or (baseline_model is not None and baseline_model.config.normals)
+    sets = evaluation_sets(config, config.model.num_points, real_variants, count, normals)
     rows, per_class = table_rows(model, sets, embeddings, slots, device), {}
-    if baseline is not None:
-        baseline_model = load_checkpoint(baseline, device)[0]
+    if baseline_model is not None:
         for row, old in zip(rows, table_rows(baseline_model, sets, embeddings, slots, device)):
             row['baseline_miou'] = old['miou']
     procedural_all = [sets[('procedural (held-out)', v)] for v in ('full', 'partial')]

@@ -120,28 +120,36 @@ class FeaturePropagation(nn.Module):
 
 
 class PointNet2Backbone(nn.Module):
-    """Per-point features from xyz only (no normals: depth cameras do not give reliable ones)."""
+    """Per-point features from xyz, and from estimated normals when ``config.normals``.
+
+    xyz alone cannot tell the inside of a cup from the outside 4 mm away (the same positions, opposite
+    normals), which "pour" and "drink" need; normals enter the first set abstraction and the last
+    feature propagation as point features, as in PointNet++.
+    """
 
     def __init__(self, config: ModelConfig):
         """Build the levels from the config widths."""
         super().__init__()
         w = config.width
-        self.sa1 = SetAbstraction(config.sa1_centers, config.neighbours, [3, w, w, 2 * w])
+        extra = config.input_channels - 3
+        self.sa1 = SetAbstraction(config.sa1_centers, config.neighbours, [3 + extra, w, w, 2 * w])
         self.sa2 = SetAbstraction(config.sa2_centers, config.neighbours, [3 + 2 * w, 2 * w, 2 * w, 4 * w])
         self.sa3 = GlobalAbstraction([3 + 4 * w, 4 * w, 8 * w])
         self.fp3 = FeaturePropagation([8 * w + 4 * w, 4 * w, 4 * w])
         self.fp2 = FeaturePropagation([4 * w + 2 * w, 4 * w, 2 * w])
-        self.fp1 = FeaturePropagation([2 * w + 3, 2 * w, 2 * w])
+        self.fp1 = FeaturePropagation([2 * w + 3 + extra, 2 * w, 2 * w])
         self.out_channels = 2 * w
 
-    def forward(self, xyz: torch.Tensor) -> torch.Tensor:
-        """Map (B, N, 3) normalized points to (B, N, out_channels) features."""
-        xyz1, f1 = self.sa1(xyz, None)
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        """Map (B, N, 3 [+ 3]) normalized points [and normals] to (B, N, out_channels) features."""
+        xyz = inputs[..., :3]
+        point_features = inputs[..., 3:] if inputs.shape[-1] > 3 else None
+        xyz1, f1 = self.sa1(xyz, point_features)
         xyz2, f2 = self.sa2(xyz1, f1)
         f3 = self.sa3(xyz2, f2)
         f2 = self.fp3(xyz2, xyz2[:, :1], f2, f3)
         f1 = self.fp2(xyz1, xyz2, f1, f2)
-        return self.fp1(xyz, xyz1, xyz, f1)
+        return self.fp1(xyz, xyz1, inputs, f1)
 
 
 class OpenAD(nn.Module):
@@ -164,6 +172,9 @@ class OpenAD(nn.Module):
         self.logit_scale = nn.Parameter(torch.tensor(float(np.log(1.0 / config.initial_temperature))))
 
     def _hidden(self, xyz: torch.Tensor) -> torch.Tensor:
+        if xyz.shape[-1] != self.config.input_channels:
+            raise ValueError(f'the network reads {self.config.input_channels} channels per point '
+                             f'(normals: {self.config.normals}); got {xyz.shape[-1]}')
         hidden = self.hidden(self.backbone(xyz))
         return torch.cat([hidden, torch.ones_like(hidden[..., :1])], dim=-1)
 
@@ -183,7 +194,7 @@ class OpenAD(nn.Module):
         return dots / norms
 
     def forward(self, xyz: torch.Tensor, label_embeddings: torch.Tensor) -> torch.Tensor:
-        """Return (B, N, L) logits of (B, N, 3) points against (L, D) label embeddings."""
+        """Return (B, N, L) logits of (B, N, 3 [+ 3 normals]) points against (L, D) label embeddings."""
         return self.cosine(xyz, label_embeddings) * self.logit_scale.clamp(max=float(np.log(100.0))).exp()
 
 

@@ -24,6 +24,8 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from dexgrasp_hands.objects import estimate_normals
+
 from .checkpoint import default_checkpoint, load_checkpoint
 from .data.views import normalize_cloud
 from .labels import LabelMatch, TextEncoder, label_to_text, nearest_labels
@@ -31,6 +33,7 @@ from .tasks import (DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, g
                     TASK_REGION_THRESHOLD, TaskMatch, TaskResolver)
 
 MIN_POINTS = 16
+NEAREST_FOR_NORMALS = 4   # network points considered per input point when mapping scores back by normal
 TEXT_MODES = ('nearest', 'open')
 
 
@@ -104,7 +107,13 @@ class AffordanceSegmenter:
         embedding = self.encoder.encode([text])[0]
         return nearest_labels(embedding, self.label_embeddings, self.labels, text=text, top_k=top_k)
 
-    def _network_cloud(self, points: np.ndarray) -> np.ndarray:
+    def _network_cloud(self, points: np.ndarray, viewpoint=None) -> 'NetworkView':
+        """Check the cloud and pick the network's points (and normals, for a network that reads them).
+
+        Normals are estimated on the input cloud as in training (where the network's points are half of
+        a cloud the normals were estimated on); ``viewpoint`` is the camera position of a single view
+        (the origin of a camera frame), None for a full cloud.
+        """
         points = np.asarray(points, dtype=np.float32)
         if points.ndim != 2 or points.shape[1] != 3:
             raise SegmentationError(f'cloud has shape {points.shape}; expected (N, 3)')
@@ -116,25 +125,32 @@ class AffordanceSegmenter:
         # A fixed seed: the same cloud always gives the same scores.
         rng = np.random.default_rng(self.seed)
         index = rng.choice(len(points), self.cloud_size, replace=len(points) < self.cloud_size)
-        return points[index]
+        normals = estimate_normals(points, viewpoint=viewpoint) if self.config.model.normals else None
+        return NetworkView(points, index, normals)
 
     @torch.no_grad()
-    def probabilities(self, points: np.ndarray, label_texts) -> tuple:
-        """Return (network points in the input frame, (M, L) softmax over ``label_texts``)."""
-        sampled = self._network_cloud(points)
-        normalized, _, _ = normalize_cloud(sampled)
+    def _probabilities(self, view: 'NetworkView', label_texts) -> np.ndarray:
+        """Return the (M, L) softmax over ``label_texts`` of the network's points of ``view``."""
+        normalized, _, _ = normalize_cloud(view.sampled)
+        if view.normals is not None:
+            normalized = np.concatenate([normalized, view.normals[view.index]], axis=1)
         embeddings = torch.as_tensor(self.encoder.encode(label_texts), device=self.device)
         xyz = torch.as_tensor(normalized, device=self.device).unsqueeze(0)
         logits = self.model(xyz, embeddings)[0]
-        return sampled, torch.softmax(logits, dim=-1).cpu().numpy()
+        return torch.softmax(logits, dim=-1).cpu().numpy()
 
-    def predict_labels(self, points: np.ndarray, label_texts) -> np.ndarray:
+    def probabilities(self, points: np.ndarray, label_texts, viewpoint=None) -> tuple:
+        """Return (network points in the input frame, (M, L) softmax over ``label_texts``)."""
+        view = self._network_cloud(points, viewpoint)
+        return view.sampled, self._probabilities(view, label_texts)
+
+    def predict_labels(self, points: np.ndarray, label_texts, viewpoint=None) -> np.ndarray:
         """Return the arg-max label index (into ``label_texts``) for every input point."""
-        sampled, probabilities = self.probabilities(points, label_texts)
-        return _to_input_points(points, sampled, probabilities.argmax(axis=1))
+        view = self._network_cloud(points, viewpoint)
+        return view.to_input_points(self._probabilities(view, label_texts).argmax(axis=1))
 
     def segment(self, points: np.ndarray, text: str, threshold: float = 0.5,
-                text_mode: str = 'nearest') -> AffordanceResult:
+                text_mode: str = 'nearest', viewpoint=None) -> AffordanceResult:
         """Score every input point for ``text``; raise SegmentationError on unusable input."""
         text = (text or '').strip()
         if not text:
@@ -146,17 +162,19 @@ class AffordanceSegmenter:
         label_texts = [label_to_text(label) for label in self.labels]
         if text_mode == 'open':
             label_texts[slot] = text
-        sampled, probabilities = self.probabilities(points, label_texts)
+        view = self._network_cloud(points, viewpoint)
+        probabilities = self._probabilities(view, label_texts)
         relative = relative_scores(probabilities, slot)
-        return AffordanceResult(scores=_to_input_points(points, sampled, relative).astype(np.float32),
+        return AffordanceResult(scores=view.to_input_points(relative).astype(np.float32),
                                 match=match, threshold=threshold,
-                                probabilities=_to_input_points(points, sampled, probabilities[:, slot]))
+                                probabilities=view.to_input_points(probabilities[:, slot]))
 
     def segment_task(self, points: np.ndarray, text: str, threshold: float = 0.5, text_mode: str = 'nearest',
-                     task: TaskMatch | None = None) -> TaskSegmentation:
+                     task: TaskMatch | None = None, viewpoint=None) -> TaskSegmentation:
         """Score every point for the hold and free parts of the task ``text`` means, in one network pass.
 
-        ``task`` is the text's resolution when the caller already has it (default: ``resolver()``'s).
+        ``task`` is the text's resolution when the caller already has it (default: ``resolver()``'s);
+        ``viewpoint`` the camera position of a single-view cloud (None: a full cloud).
         Raises TaskRefused for a text that names no task or label, SegmentationError for a bad cloud.
         """
         task = task if task is not None else self.resolver().resolve(text)
@@ -166,24 +184,47 @@ class AffordanceSegmenter:
         label_match = self.match(text)
         slot = self.labels.index(label_match.best_label)
         label_texts = [label_to_text(label) for label in self.labels]
-        sampled, closed = self.probabilities(points, label_texts)
+        view = self._network_cloud(points, viewpoint)
+        closed = self._probabilities(view, label_texts)
         if text_mode == 'open':
             label_texts[slot] = text
-            _, opened = self.probabilities(points, label_texts)
+            opened = self._probabilities(view, label_texts)
         else:
             opened = closed
         hold, free = group_scores(closed, self.labels, task.task)
         values = np.stack([relative_scores(opened, slot), hold, free], axis=1)
-        scores, hold, free = _to_input_points(points, sampled, values).T.astype(np.float32)
+        scores, hold, free = view.to_input_points(values).T.astype(np.float32)
         return TaskSegmentation(task, label_match, scores, hold, free, threshold)
+
+
+@dataclass
+class NetworkView:
+    """An input cloud, the points of it the network sees, and the cloud's normals (None: xyz network)."""
+
+    points: np.ndarray            # (N, 3) the input cloud
+    index: np.ndarray             # (M,) the network's points, indices into ``points``
+    normals: np.ndarray = None    # (N, 3) estimated normals of the input cloud
+
+    @property
+    def sampled(self) -> np.ndarray:
+        """Return the network's points (M, 3)."""
+        return self.points[self.index]
+
+    def to_input_points(self, values: np.ndarray) -> np.ndarray:
+        """Give each input point the value of its nearest network point (on the same side of a wall).
+
+        With normals, among the few nearest network points the nearest one facing the same way wins:
+        the inner wall of a cup must not take the outer wall's scores 4 mm away.
+        """
+        tree = cKDTree(self.sampled)
+        if self.normals is None:
+            return values[tree.query(self.points, k=1)[1]]
+        distance, nearest = tree.query(self.points, k=NEAREST_FOR_NORMALS)
+        facing = (self.normals[self.index][nearest] * self.normals[:, None, :]).sum(axis=-1) > 0
+        best = np.argmin(np.where(facing, distance, distance + 1e6), axis=1)   # none facing: the nearest
+        return values[nearest[np.arange(len(nearest)), best]]
 
 
 def relative_scores(probabilities: np.ndarray, slot: int) -> np.ndarray:
     """Return p(slot) / max_label p(label) per point: 1 exactly where ``slot`` is the arg-max."""
     return probabilities[..., slot] / np.maximum(probabilities.max(axis=-1), 1e-12)
-
-
-def _to_input_points(points: np.ndarray, sampled: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Give each input point the value of its nearest network point."""
-    _, nearest = cKDTree(sampled).query(np.asarray(points, dtype=np.float32), k=1)
-    return values[nearest]

@@ -41,7 +41,8 @@ def predict_set(model: OpenAD, clouds: CloudSet, label_embeddings: np.ndarray, d
     embeddings = torch.as_tensor(label_embeddings, device=device)
     predictions = []
     for start in range(0, len(clouds), batch_size):
-        xyz = torch.as_tensor(clouds.points[start:start + batch_size], device=device)
+        xyz = torch.as_tensor(clouds.inputs(slice(start, start + batch_size), model.config.normals),
+                              device=device)
         predictions.append(model(xyz, embeddings).argmax(dim=-1).cpu().numpy())
     return np.concatenate(predictions)
 
@@ -86,15 +87,41 @@ def phrased_embeddings(phrasings: list, embeddings: torch.Tensor, probability: f
 
 
 def _initialize_from(model: OpenAD, ema: OpenAD, config: TrainConfig, path: Path):
-    """Start from a trained checkpoint's EMA weights (same network); the optimizer starts fresh."""
+    """Start from a trained checkpoint's EMA weights; the optimizer starts fresh.
+
+    The network must be the same, except that this run may add normals to an xyz-only network: their
+    input weights start at zero, so the first step computes exactly what the trained network did.
+    """
+    from dataclasses import replace
     from .checkpoint import load_checkpoint
     trained, trained_config, labels, _, _ = load_checkpoint(path, 'cpu')
-    if trained_config.model != config.model or list(labels) != list(SEEN_LABELS):
+    widening = not trained_config.model.normals and config.model.normals
+    if replace(trained_config.model, normals=config.model.normals) != config.model \
+            or list(labels) != list(SEEN_LABELS):
         raise SystemExit(f'--init-from {path}: its network {trained_config.model} or labels differ from '
                          'this run')
-    model.load_state_dict(trained.state_dict())
-    ema.load_state_dict(trained.state_dict())
-    print(f'initialized from {path}', flush=True)
+    state = widened_state(trained.state_dict(), model.state_dict()) if widening else trained.state_dict()
+    model.load_state_dict(state)
+    ema.load_state_dict(state)
+    print(f'initialized from {path}' + (' (normal inputs added, zero-initialized)' if widening else ''),
+          flush=True)
+
+
+def widened_state(trained: dict, target: dict) -> dict:
+    """Return ``trained`` with every weight that has fewer input columns than ``target``'s zero-padded.
+
+    New input channels are appended after the old ones (the normals after xyz), so the old columns
+    keep their place.
+    """
+    state = {}
+    for name, value in trained.items():
+        wanted = target[name]
+        if value.shape != wanted.shape:
+            padded = torch.zeros_like(wanted)
+            padded[:, :value.shape[1]] = value
+            value = padded
+        state[name] = value
+    return state
 
 
 def plot_curves(history: list, path: Path):
@@ -129,17 +156,17 @@ def text_cache_for_checkpoint(encoder: TextEncoder) -> dict:
 
 def _datasets(config: TrainConfig, run: Path) -> tuple:
     cache = run / 'dataset.npz'
-    if cache.is_file():
+    if cache.is_file() and (CloudSet.load(cache).normals is not None) == config.model.normals:
         train = CloudSet.load(cache)
     else:
         started = time.time()
-        train = training_set(config.data, config.model.num_points)
+        train = training_set(config.data, config.model.num_points, normals=config.model.normals)
         train.save(cache)
         print(f'built {len(train)} training clouds in {time.time() - started:.0f} s -> {cache}', flush=True)
     val_config = copy.deepcopy(config.data)
     val_config.seed = config.data.seed + 1000  # disjoint from the evaluation command's objects
     val = procedural_set(val_config, 'eval', max(4, config.data.procedural_eval // 4),
-                         config.model.num_points, views=('partial',))
+                         config.model.num_points, views=('partial',), normals=config.model.normals)
     return train, val
 
 
@@ -240,6 +267,9 @@ def parse_args(argv=None):
                         help='procedural training objects (default: the config)')
     parser.add_argument('--real-variants', type=int, default=None)
     parser.add_argument('--width', type=int, default=None, help='backbone channel multiplier')
+    parser.add_argument('--normals', action='store_true',
+                        help='estimated normals as input features (with --init-from an xyz-only checkpoint: '
+                             'added, zero-initialized)')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--phrasing-probability', type=float, default=0.0,
                         help='chance per step and label of training on one of its LABEL_PHRASINGS instead')
@@ -263,6 +293,7 @@ def main(argv=None):
         config.data.real_variants = args.real_variants
     if args.width is not None:
         config.model.width = args.width
+    config.model.normals = args.normals
     if args.resume and (args.run / 'last.pt').is_file():
         saved = torch.load(args.run / 'last.pt', map_location='cpu', weights_only=False)['config']
         config = TrainConfig.from_dict(saved)

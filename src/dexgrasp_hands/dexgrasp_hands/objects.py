@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 import torch
 import trimesh
 
@@ -125,12 +126,92 @@ def object_sdf(mesh: trimesh.Trimesh, resolution: int = 48, margin_m: float = 0.
     return SdfGrids.from_meshes([mesh], resolution, margin_m, device, dtype)
 
 
-def estimate_normals(points: np.ndarray, k_neighbours: int = 30) -> np.ndarray:
-    """Outward-ish unit normals of a bare cloud (Open3D k-NN fit, oriented away from the centroid)."""
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+# Orienting the normals of a bare cloud (see ``estimate_normals``). Lengths in metres; the walls of cups
+# and mugs are 3-6 mm thick and sampled every 2-4 mm, so a point's own wall must not count as a hit.
+FREE_SPACE_REACH_M = 0.03     # how far along +-normal the free-space test looks for another surface
+FREE_SPACE_NEIGHBOURS = 96    # and among how many nearest points (bounded work on dense clouds)
+FREE_SPACE_MIN_M = 0.0015     # hits nearer than this along the normal are the point's own wall
+FREE_SPACE_LATERAL_M = 0.004  # a hit lies within this of the normal line (or within half its distance)
+ORIENTATION_VIEWS = 26        # virtual viewpoints of the visibility vote (the fallback)
+NORMAL_ORIENTATIONS = ('free_space', 'centroid')
+
+
+def estimate_normals(points: np.ndarray, k_neighbours: int = 30, viewpoint=None,
+                     orientation: str = 'free_space') -> np.ndarray:
+    """Return unit normals (N, 3) of a bare cloud, pointing out of the object (Open3D k-NN plane fit).
+
+    The fit gives a direction; the sign is the hard part on thin walls (a mug's inner wall faces the
+    cavity, towards the centroid):
+
+    * ``viewpoint`` given (a single depth view; the camera's position in the cloud's frame): towards
+      the camera, since every surface a camera sees faces it;
+    * ``free_space`` (default, a full cloud): towards the side with more free space, i.e. the side
+      where the nearest other surface along the normal line is farther (none within reach counts as
+      free): the outer wall of a mug has its inner wall 5 mm behind and nothing in front, the inner
+      wall has the outer wall behind and the cavity in front. Points with no surface on either side
+      (convex parts, blades) take the sign of a visibility vote from virtual viewpoints around the
+      cloud (Open3D hidden-point removal);
+    * ``centroid``: away from the centroid (right for convex shapes only; the old rule, kept for
+      ablations).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k_neighbours))
-    normals = np.asarray(cloud.normals)
-    outward = points - points.mean(axis=0)
-    flip = (normals * outward).sum(axis=1) < 0
-    normals[flip] *= -1
+    normals = np.asarray(cloud.normals).copy()
+    if viewpoint is not None:
+        towards = np.asarray(viewpoint, dtype=np.float64) - points
+        sign = (normals * towards).sum(axis=1)
+    elif orientation == 'centroid':
+        sign = (normals * (points - points.mean(axis=0))).sum(axis=1)
+    elif orientation == 'free_space':
+        sign = _free_space_sign(points, normals)
+        undecided = sign == 0
+        sign[undecided] = _visibility_vote(cloud, points, normals)[undecided]
+    else:
+        raise ValueError(f'normal orientation {orientation!r}; expected one of {NORMAL_ORIENTATIONS}')
+    normals[sign < 0] *= -1
     return normals.astype(np.float32)
+
+
+def _free_space_sign(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(N,) +1 where +normal has more free space than -normal, -1 for the reverse, 0 when undecided."""
+    k = min(FREE_SPACE_NEIGHBOURS + 1, len(points))
+    distance, neighbour = cKDTree(points).query(points, k=k, distance_upper_bound=FREE_SPACE_REACH_M)
+    found = np.isfinite(distance[:, 1:])
+    start = np.repeat(np.arange(len(points)), k - 1)[found.reshape(-1)]
+    end = neighbour[:, 1:][found]
+    offset = points[end] - points[start]
+    along = (offset * normals[start]).sum(axis=1)
+    lateral = np.linalg.norm(offset - along[:, None] * normals[start], axis=1)
+    reach = np.maximum(FREE_SPACE_LATERAL_M, 0.5 * np.abs(along))
+    hit = (np.abs(along) > FREE_SPACE_MIN_M) & (lateral < reach)
+    front = np.full(len(points), np.inf)
+    back = np.full(len(points), np.inf)
+    np.minimum.at(front, start[hit & (along > 0)], along[hit & (along > 0)])
+    np.minimum.at(back, start[hit & (along < 0)], -along[hit & (along < 0)])
+    nothing = 2 * FREE_SPACE_REACH_M            # no surface within reach: as free as it gets (ties give 0)
+    return np.sign(np.minimum(front, nothing) - np.minimum(back, nothing))
+
+
+def _visibility_vote(cloud: o3d.geometry.PointCloud, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(N,) sum over virtual viewpoints seeing a point of cos(normal, direction to the viewpoint)."""
+    centre = points.mean(axis=0)
+    size = max(float(np.linalg.norm(points - centre, axis=1).max()), 1e-6)
+    vote = np.zeros(len(points))
+    for direction in _sphere_directions(ORIENTATION_VIEWS):
+        camera = centre + direction * size * 3.0
+        _, seen = cloud.hidden_point_removal(camera, size * 300.0)
+        seen = np.asarray(seen, dtype=np.int64)
+        towards = camera - points[seen]
+        vote[seen] += (normals[seen] * towards).sum(axis=1) / np.linalg.norm(towards, axis=1)
+    unseen = vote == 0
+    vote[unseen] = (normals[unseen] * (points[unseen] - centre)).sum(axis=1)
+    return vote
+
+
+def _sphere_directions(count: int) -> np.ndarray:
+    """(count, 3) unit vectors spread evenly over the sphere (Fibonacci lattice)."""
+    k = np.arange(count) + 0.5
+    polar = np.arccos(1 - 2 * k / count)
+    azimuth = np.pi * (1 + 5 ** 0.5) * k
+    return np.stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1)

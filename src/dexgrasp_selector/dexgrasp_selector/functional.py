@@ -25,27 +25,28 @@ Physics: ``mesh`` (default) validates on the true mesh, which isolates the Funct
 ``cloud`` validates on the physics node's collision model of the cloud and re-judges the chosen grasp on
 the true mesh (what a robot without a mesh gets).
 """
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import json
 from pathlib import Path
 import time
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 import torch
 import trimesh
 
 from dexgrasp_affordance.data.procedural import make_object
 from dexgrasp_affordance.data.real import load_contactdb, sample_real
-from dexgrasp_affordance.data.views import partial_view
+from dexgrasp_affordance.data.views import partial_view_from
 from dexgrasp_affordance.labels import SEEN_LABELS
-from dexgrasp_affordance.segmenter import AffordanceSegmenter
+from dexgrasp_affordance.segmenter import AffordanceSegmenter, TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table, Task, TASK_REGION_THRESHOLD
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import contact_regions, select_functional_grasp, select_task_grasp, SelectionConfig, \
-    SelectionError
+from .selection import contact_regions, FREE_CHECKS, select_functional_grasp, select_task_grasp, \
+    SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
@@ -139,13 +140,16 @@ def task_text(task: Task) -> str:
 
 
 def pipeline_cloud(obj: LabelledObject, view: str, rng: np.random.Generator) -> tuple:
-    """(points, camera position or None) of what the pipeline sees: a full cloud or one camera view."""
+    """(points, camera position or None) of what the pipeline sees: a full cloud or one camera view.
+
+    A robot knows where its camera is (the cloud's frame), so a single view comes with its viewpoint.
+    """
     surface, _ = trimesh.sample.sample_surface(obj.mesh, CLOUD_POINTS * 2, seed=rng)
     surface = surface.astype(np.float32)
     if view == 'full':
         return surface[rng.choice(len(surface), CLOUD_POINTS, replace=False)], None
-    seen, _ = partial_view(surface, np.zeros(len(surface), dtype=np.int64), rng)
-    return seen, None
+    seen, _, camera = partial_view_from(surface, np.zeros(len(surface), dtype=np.int64), rng)
+    return seen, camera
 
 
 @dataclass
@@ -196,6 +200,47 @@ class CaseResult:
         record = asdict(self)
         record.pop('hands')
         return record
+
+
+@dataclass(frozen=True)
+class Ablation:
+    """What the pipeline is given instead of what it computes, to tell where the failures come from.
+
+    ``normals``: ``estimated`` (the pipeline's: free-space orientation, or towards the camera of a single
+    view), ``centroid`` (the old rule: away from the centroid) or ``true`` (the mesh's, an oracle);
+    ``segmentation``: ``model`` or ``oracle`` (the hold and free parts from the ground-truth labels);
+    ``free_check``: the selector's ``aligned`` or ``distance`` test of the free parts.
+    """
+
+    normals: str = 'estimated'
+    segmentation: str = 'model'
+    free_check: str = 'aligned'
+
+    def __post_init__(self):
+        """Refuse unknown choices before any model loads."""
+        for name, choices in ABLATION_CHOICES.items():
+            if getattr(self, name) not in choices:
+                raise ValueError(f'{name} {getattr(self, name)!r}; expected one of {choices}')
+
+    def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
+        """Return the normals the selector works with."""
+        if self.normals == 'true':
+            return true_normals
+        if self.normals == 'centroid':
+            return estimate_normals(cloud, orientation='centroid')
+        return estimate_normals(cloud, viewpoint=camera)
+
+    def segmentation_of(self, segmentation: TaskSegmentation, task: Task, true_labels: np.ndarray):
+        """Return the segmentation the selector works with (the model's, or the true hold and free parts)."""
+        if self.segmentation == 'model':
+            return segmentation
+        hold = np.isin(true_labels, [SEEN_LABELS.index(label) for label in task.hold]).astype(np.float32)
+        free = np.isin(true_labels, [SEEN_LABELS.index(label) for label in task.free]).astype(np.float32)
+        return replace(segmentation, hold=hold, free=free)
+
+
+ABLATION_CHOICES = {'normals': ('estimated', 'centroid', 'true'), 'segmentation': ('model', 'oracle'),
+                    'free_check': FREE_CHECKS}
 
 
 class _Verdicts:
@@ -251,7 +296,7 @@ class FunctionalBenchmark:
 
     def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
-                 max_validated: int = 64):
+                 max_validated: int = 64, ablation: Ablation = Ablation()):
         """Load the sampler, the affordance network and the physics validator."""
         from dexgrasp_physics.params import PhysicsParams
         from dexgrasp_physics.validator import PhysicsValidator
@@ -263,7 +308,8 @@ class FunctionalBenchmark:
         self.segmenter = AffordanceSegmenter(affordance_checkpoint)
         self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
         self.tasks = load_task_table()
-        self.config = SelectionConfig()
+        self.ablation = ablation
+        self.config = SelectionConfig(free_check=ablation.free_check)
         self._hands = {}
 
     def close(self):
@@ -283,17 +329,19 @@ class FunctionalBenchmark:
         """Every afforded task of one (object, hand, view) on one set of candidates."""
         started = time.perf_counter()
         rng = np.random.default_rng(case_seed)
-        cloud, _ = pipeline_cloud(obj, view, rng)
+        cloud, camera = pipeline_cloud(obj, view, rng)
         total = max(self.candidates, self.best_first_candidates)
         sampled = self.sampler.sample(cloud, hand, total, seed=case_seed).grasps
         verdicts = _Verdicts(self, obj, cloud, sampled)
         first = np.arange(self.candidates)
         verdicts.ensure(first)
         unvalidated_hands = self.posed(hand, sampled, 512)
-        normals = estimate_normals(cloud)
+        truth = cKDTree(obj.points).query(cloud)[1]     # the ground-truth point nearest each cloud point
+        normals = self.ablation.normals_of(cloud, camera, obj.normals[truth])
         results = []
         for task in afforded_tasks(obj, self.tasks):
-            segmentation = self.segmenter.segment_task(cloud, task_text(task))
+            segmentation = self.ablation.segmentation_of(self.segmenter.segment_task(cloud, task_text(task)),
+                                                         task, obj.labels[truth])
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
             for rule in MODES:

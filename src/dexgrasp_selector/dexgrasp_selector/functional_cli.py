@@ -19,7 +19,8 @@ import numpy as np
 from tqdm import tqdm
 
 from dexgrasp_hands.hand_specs import HAND_NAMES
-from .functional import (benchmark_objects, case_key, FunctionalBenchmark, JUDGE_CONTACT_M, load_results,
+from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
+                         JUDGE_CONTACT_M, load_results,
                          modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
 
 
@@ -45,7 +46,13 @@ def parse_args(argv=None):
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
     parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
-    return parser.parse_args(argv)
+    ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
+    ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
+    ablation.add_argument('--segmentation', choices=ABLATION_CHOICES['segmentation'], default='model')
+    ablation.add_argument('--free-check', choices=ABLATION_CHOICES['free_check'], default='aligned')
+    args = parser.parse_args(argv)
+    args.ablation = Ablation(args.normals, args.segmentation, args.free_check)
+    return args
 
 
 def main(argv=None) -> int:
@@ -65,7 +72,8 @@ def main(argv=None) -> int:
     print(f'{len(objects)} objects, {len(jobs)} (object, hand, view) to run, {len(done)} done before',
           flush=True)
     bench = FunctionalBenchmark(args.physics, args.validate_all, args.seed, args.workers,
-                                args.affordance_checkpoint, args.best_first_candidates)
+                                args.affordance_checkpoint, args.best_first_candidates,
+                                ablation=args.ablation)
     started = time.time()
     renders = []
     try:
@@ -98,13 +106,25 @@ MODE_TITLES = {'task': 'task rule', 'paper': 'paper rule', 'task_all': 'task rul
                'paper_all': 'paper rule, all validated'}
 
 
+def ablation_flags(ablation: Ablation) -> str:
+    """Return the command-line flags of the ablations that differ from the pipeline's own."""
+    return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in ABLATION_CHOICES
+                   if getattr(ablation, name) != getattr(Ablation(), name))
+
+
+def objects_flag(objects) -> str:
+    """Return the --objects flag when the run was restricted to some objects."""
+    return f' --objects {" ".join(objects)}' if objects else ''
+
+
 def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     """Write report.md with the tables, and renders of chosen grasps (task vs paper rule)."""
     table = summarize(rows)
     modes = modes_in(rows)
     command = (f'evaluate_functional --out {args.out} --physics {args.physics} --best-first-candidates '
                f'{args.best_first_candidates} --validate-all {args.validate_all} --procedural-per-family '
-               f'{args.procedural_per_family}{" --no-real" if args.no_real else ""} --seed {args.seed}')
+               f'{args.procedural_per_family}{" --no-real" if args.no_real else ""} --seed {args.seed}'
+               f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes), randomly rotated; the pipeline sees a full cloud or one camera view; physics '

@@ -8,7 +8,10 @@
   KD-tree finds those pairs, and the aligned distance is evaluated on them alone (same masks as the dense
   K x N x M evaluation, a small fraction of the work).
 * ``task`` mode (default): the task names parts to hold and parts to keep free. A grasp *keeps the free
-  parts free* when no free-region point lies within ``free_margin_m`` of any hand point; among those with
+  parts free* when no free-region point has a hand point within ``free_margin_m`` by aligned distance
+  (``free_check: aligned``, default): a finger over the spout or in the opening blocks it, a finger on
+  the outer wall of a mug does not block the inner wall 4 mm behind it (in plain distance,
+  ``free_check: distance``, it did, and every body grasp of a mug failed "pour"); among those with
   contact on the hold region, the smallest Chamfer distance from contact region to hold region wins. When
   no candidate keeps the free parts free, the best compromise (fewest free points touched) wins and the
   selection says so.
@@ -22,6 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 SELECTION_MODES = ('task', 'paper')
+FREE_CHECKS = ('aligned', 'distance')
 # When no point has a hold label as its arg-max (a small handle the network calls wrap_grasp), the hold region
 # falls back to the points whose best hold label is at least half as likely as their winner; the selection
 # says so (``Selection.hold_relaxed``) instead of refusing.
@@ -41,11 +45,14 @@ class SelectionConfig:
     min_contact_points: int = 1
     mode: str = 'task'
     free_margin_m: float = 0.015      # a hand point this close to a free part blocks it
+    free_check: str = 'aligned'       # 'aligned': margin in aligned distance (in front of the part), or plain
 
     def __post_init__(self):
-        """Refuse an unknown mode at construction, not at the first plan."""
+        """Refuse an unknown mode or free check at construction, not at the first plan."""
         if self.mode not in SELECTION_MODES:
             raise ValueError(f'selection mode {self.mode!r}; expected one of {SELECTION_MODES}')
+        if self.free_check not in FREE_CHECKS:
+            raise ValueError(f'free check {self.free_check!r}; expected one of {FREE_CHECKS}')
 
 
 @dataclass
@@ -118,10 +125,18 @@ def chamfer_distance_m2(region_a: np.ndarray, region_b: np.ndarray, tree_b: cKDT
     return float((a_to_b ** 2).mean() + (b_to_a ** 2).mean())
 
 
-def free_points_touched(free_points: np.ndarray, hand_points: np.ndarray, margin_m: float) -> np.ndarray:
-    """(K,) how many free-region points lie within ``margin_m`` of each posed hand (K, M, 3)."""
+def free_points_touched(free_points: np.ndarray, hand_points: np.ndarray, margin_m: float,
+                        free_normals: np.ndarray | None = None, gamma: float = 1.0) -> np.ndarray:
+    """(K,) how many free-region points have a posed hand (K, M, 3) within ``margin_m``.
+
+    With ``free_normals`` the margin is in aligned distance (a hand point beside or behind the surface
+    counts up to e^(2 gamma) times farther), else in plain distance.
+    """
     if len(free_points) == 0:
         return np.zeros(len(hand_points), dtype=np.int64)
+    if free_normals is not None:
+        near = SelectionConfig(contact_threshold_m=margin_m, aligned_gamma=gamma)
+        return contact_regions(free_points, free_normals, hand_points, near).sum(axis=1).astype(np.int64)
     touched = []
     for hand in hand_points:
         distance, _ = cKDTree(hand).query(free_points, distance_upper_bound=margin_m)
@@ -193,7 +208,9 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
                                                                  hold_mask, config)
     hold_contacts = (masks & hold_mask).sum(axis=1)
-    touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m)
+    free_normals = np.asarray(object_normals)[free_mask] if config.free_check == 'aligned' else None
+    touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m, free_normals,
+                                  config.aligned_gamma)
     infeasible = ((touched > 0) | (hold_contacts < 1)).astype(np.int64)
     keys = np.lexsort((chamfer[with_contact], touched[with_contact], infeasible[with_contact]))
     order = with_contact[keys]

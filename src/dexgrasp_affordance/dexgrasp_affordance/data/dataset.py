@@ -1,6 +1,7 @@
 """Deterministic training and evaluation sets, and a loader that augments them.
 
-A sample is a normalized (N, 3) cloud with one label index per point (into ``SEEN_LABELS``).
+A sample is a normalized (N, 3) cloud with one label index per point (into ``SEEN_LABELS``), and for a
+network that reads normals, the (N, 3) normals estimated as at inference.
 Procedural object ``i`` of a split is made from ``default_rng([seed, split, i])``, so the same
 config always yields the same clouds; nothing is downloaded and the sets are small enough to be
 built at training time (and cached with ``np.savez`` for resume).
@@ -30,6 +31,13 @@ class CloudSet:
     labels: np.ndarray                        # (M, N) int64
     names: list = field(default_factory=list)
     partial: np.ndarray = None                # (M,) bool: single-view cloud
+    normals: np.ndarray = None                # (M, N, 3) float32 estimated normals, or None
+
+    def inputs(self, index=slice(None), normals: bool = True) -> np.ndarray:
+        """Return the network input of clouds ``index``: points, with their normals if asked and known."""
+        if self.normals is None or not normals:
+            return self.points[index]
+        return np.concatenate([self.points[index], self.normals[index]], axis=-1)
 
     def __len__(self) -> int:
         """Return the number of clouds."""
@@ -39,7 +47,7 @@ class CloudSet:
         """Return the clouds where ``mask`` is true."""
         mask = np.asarray(mask)
         return CloudSet(self.points[mask], self.labels[mask], [n for n, m in zip(self.names, mask) if m],
-                        self.partial[mask])
+                        self.partial[mask], None if self.normals is None else self.normals[mask])
 
     def label_counts(self) -> np.ndarray:
         """Return how many points carry each label."""
@@ -47,19 +55,23 @@ class CloudSet:
 
     def save(self, path: Path):
         """Write the set to an ``.npz``."""
+        extra = {} if self.normals is None else {'normals': self.normals}
         np.savez_compressed(path, points=self.points, labels=self.labels.astype(np.int8),
-                            names=np.array(self.names), partial=self.partial)
+                            names=np.array(self.names), partial=self.partial, **extra)
 
     @classmethod
     def load(cls, path: Path) -> 'CloudSet':
         """Read a set written by ``save``."""
         data = np.load(path)
-        return cls(data['points'], data['labels'].astype(np.int64), list(data['names']), data['partial'])
+        return cls(data['points'], data['labels'].astype(np.int64), list(data['names']), data['partial'],
+                   data['normals'] if 'normals' in data else None)
 
 
 def _stack(samples) -> CloudSet:
-    points, labels, names, partial = zip(*samples)
-    return CloudSet(np.stack(points), np.stack(labels), list(names), np.array(partial, dtype=bool))
+    """Stack (points, labels, name, partial[, normals]) samples."""
+    points, labels, names, partial = zip(*[sample[:4] for sample in samples])
+    normals = np.stack([sample[4] for sample in samples]) if samples and len(samples[0]) > 4 else None
+    return CloudSet(np.stack(points), np.stack(labels), list(names), np.array(partial, dtype=bool), normals)
 
 
 def procedural_object(family: str, seed_sequence) -> tuple:
@@ -69,7 +81,7 @@ def procedural_object(family: str, seed_sequence) -> tuple:
 
 
 def procedural_set(config: DataConfig, split: str, count: int, num_points: int,
-                   views=('full', 'partial')) -> CloudSet:
+                   views=('full', 'partial'), normals: bool = False) -> CloudSet:
     """Build ``count`` procedural objects of a split, cycling through the families.
 
     For training each object gets one view, partial with probability ``partial_fraction``; for
@@ -87,14 +99,14 @@ def procedural_set(config: DataConfig, split: str, count: int, num_points: int,
         else:
             chosen = list(views)
         for view in chosen:
-            points, labels = make_view(dense_points, dense_labels, num_points, view == 'partial', rng,
-                                       rotate=config.random_rotation)
-            samples.append((points, labels, family, view == 'partial'))
+            points, labels, *estimated = make_view(dense_points, dense_labels, num_points, view == 'partial',
+                                                   rng, rotate=config.random_rotation, normals=normals)
+            samples.append((points, labels, family, view == 'partial', *estimated))
     return _stack(samples)
 
 
 def real_set(config: DataConfig, names, variants: int, num_points: int, split: str,
-             views=('full', 'partial')) -> CloudSet:
+             views=('full', 'partial'), normals: bool = False) -> CloudSet:
     """Clouds of labelled ContactDB meshes: ``variants`` random rotations/views of each."""
     samples = []
     for k, name in enumerate(names):
@@ -107,23 +119,26 @@ def real_set(config: DataConfig, names, variants: int, num_points: int, split: s
             else:
                 chosen = list(views)
             for view in chosen:
-                points, labels = make_view(dense_points, dense_labels, num_points, view == 'partial', rng,
-                                           rotate=config.random_rotation)
-                samples.append((points, labels, f'contactdb+{name}', view == 'partial'))
+                points, labels, *estimated = make_view(dense_points, dense_labels, num_points,
+                                                       view == 'partial', rng, rotate=config.random_rotation,
+                                                       normals=normals)
+                samples.append((points, labels, f'contactdb+{name}', view == 'partial', *estimated))
     return _stack(samples)
 
 
 def concatenate(sets) -> CloudSet:
     """Join several sets into one."""
     sets = [s for s in sets if len(s)]
+    normals = None if any(s.normals is None for s in sets) else np.concatenate([s.normals for s in sets])
     return CloudSet(np.concatenate([s.points for s in sets]), np.concatenate([s.labels for s in sets]),
-                    sum((s.names for s in sets), []), np.concatenate([s.partial for s in sets]))
+                    sum((s.names for s in sets), []), np.concatenate([s.partial for s in sets]), normals)
 
 
-def training_set(config: DataConfig, num_points: int) -> CloudSet:
+def training_set(config: DataConfig, num_points: int, normals: bool = False) -> CloudSet:
     """Procedural training objects plus augmented copies of the real training meshes."""
-    return concatenate([procedural_set(config, 'train', config.procedural_train, num_points),
-                        real_set(config, config.real_train, config.real_variants, num_points, 'train')])
+    return concatenate([procedural_set(config, 'train', config.procedural_train, num_points, normals=normals),
+                        real_set(config, config.real_train, config.real_variants, num_points, 'train',
+                                 normals=normals)])
 
 
 class AugmentedLoader:
@@ -137,15 +152,22 @@ class AugmentedLoader:
         self.rng = np.random.default_rng(seed)
 
     def __iter__(self):
-        """Yield (points, labels) tensors of shape (B, N, 3) and (B, N)."""
+        """Yield (inputs, labels) tensors of shape (B, N, 3 or 6: points[, normals]) and (B, N)."""
         from scipy.spatial.transform import Rotation
         while True:
             index = self.rng.choice(len(self.clouds), self.batch_size, replace=False)
             points = self.clouds.points[index].copy()
+            normals = None if self.clouds.normals is None else self.clouds.normals[index].copy()
             if self.rotate:
                 rotations = Rotation.random(self.batch_size, random_state=self.rng).as_matrix()
                 points = np.einsum('bij,bnj->bni', rotations, points)
-            points *= self.rng.uniform(0.85, 1.0, size=(self.batch_size, 1, 3))  # anisotropic size change
+                normals = None if normals is None else np.einsum('bij,bnj->bni', rotations, normals)
+            stretch = self.rng.uniform(0.85, 1.0, size=(self.batch_size, 1, 3))  # anisotropic size change
+            points *= stretch
             points += self.rng.normal(scale=0.005, size=points.shape)
+            if normals is not None:   # normals of a stretched surface: the inverse stretch, renormalized
+                normals /= stretch
+                normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+                points = np.concatenate([points, normals], axis=-1)
             yield (torch.as_tensor(points, dtype=torch.float32),
                    torch.as_tensor(self.clouds.labels[index], dtype=torch.int64))
