@@ -6,6 +6,7 @@ callback groups, so other threads deliver the responses). A missing or silent pe
 message that names the stage and the service.
 """
 from dataclasses import dataclass, field, replace
+from importlib import import_module
 import threading
 import time
 
@@ -19,7 +20,6 @@ from dexgrasp_hands.cloud_msgs import cloud_to_fields, cloud_to_xyz, CloudError
 from dexgrasp_hands.grasp_msgs import GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.objects import estimate_normals
 from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
@@ -109,6 +109,10 @@ class Planner:
         self.logger = logger
         self._hand_models = {}
         self._hand_lock = threading.Lock()
+        # Open3D (the normals) takes over a second to import: loaded beside the node's start-up, so the node
+        # serves sooner and the first plan finds it loaded (a plan that comes earlier waits for the import).
+        threading.Thread(target=import_module, args=('dexgrasp_hands.objects',), name='import-normals',
+                         daemon=True).start()
         self._admission_lock = threading.Lock()
         self._in_flight = 0
         self._handshakes = {}           # stage -> (client, generation) whose answers are known to arrive
@@ -245,6 +249,7 @@ class Planner:
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
         config = self.settings.selection
+        from dexgrasp_hands.objects import estimate_normals      # loaded at start (Planner.__init__)
         normals = estimate_normals(points)
         try:
             if config.mode == 'task':
