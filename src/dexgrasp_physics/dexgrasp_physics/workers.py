@@ -42,7 +42,7 @@ def simulate_chunk(hand: str, joint_names: tuple, pieces: ConvexPieces, params: 
             for config, target in zip(configs, targets)]
 
 
-def _quiet_worker() -> None:
+def _quiet_worker(parent_pid: int) -> None:
     # One MuJoCo thread per process is the point; keep BLAS/torch from spawning more.
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     # Ctrl-C (or SIGINT to the node's process group) is the node's to handle; the node then closes the pool.
@@ -50,7 +50,11 @@ def _quiet_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # A worker never outlives the process that started it, even one killed with SIGKILL (no close() then).
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name='watch-parent', daemon=True).start()
+    # The parent's pid comes from the parent: a worker still importing when the parent died would read the
+    # pid of its new parent (init) here, and watch that one for ever.
+    if os.getppid() != parent_pid:
+        os._exit(0)
+    threading.Thread(target=_exit_with_parent, args=(parent_pid,), name='watch-parent', daemon=True).start()
 
 
 def _started() -> int:
@@ -114,7 +118,8 @@ class SimulationPool:
         """Submit ``(function, *arguments)`` calls to the workers (started on first use); return futures."""
         if self._executor is None:
             context = multiprocessing.get_context('spawn')
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker)
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_quiet_worker,
+                                                 initargs=(os.getpid(),))
         # submit() starts the worker processes (on demand): they inherit this thread's blocked SIGINT, so a
         # Ctrl-C while a worker is still importing cannot end it with a KeyboardInterrupt traceback.
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
