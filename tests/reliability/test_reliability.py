@@ -1,7 +1,8 @@
 """Reliability over real DDS, the four installed nodes as processes.
 
-The corpus of bad and extreme inputs for every service and the action, 32 concurrent plans, and a peer
-stopped while a plan waits for it.
+The corpus of bad and extreme inputs for every service and the action, 32 concurrent plans, frames and
+seeds, abandoned validations, the selector stopped and killed, and a peer stopped or killed while a plan waits
+for it.
 
 The same code is ``benchmark_reliability`` (dexgrasp_selector.reliability), which prints these figures.
 """
@@ -127,8 +128,55 @@ def test_a_seeded_plan_is_the_same_warm_and_after_the_peers_restart(runner, poin
         assert other.message == first.message
 
 
+# Bounds on what the benchmark measures (1 to 2 s), generous so that a loaded machine does not fail them.
+FAULT_LIMIT_S = 10.0
+
+
+@pytest.mark.parametrize('how, words', [('timeout', "caller's timeout_s 2 s passed"),
+                                        ('cancel', "call 'reliability-cancel' was cancelled by its caller")])
+def test_a_validation_stops_when_its_caller_timed_out_or_cancelled(runner, points, how, words):
+    grasps = reliability.sample_good_grasps(runner, points)
+    result = reliability.stopped_validation(runner, grasps, points, how)
+    print(result)
+    assert result['message'].startswith('stopped:') and words in result['message'], result
+    # 1024 grasps take minutes to validate; a stop waits at most for the refinement or a running chunk.
+    assert result['after_stop_s'] < 60.0, result
+
+
+def test_a_plan_that_gave_up_on_physics_does_not_hold_up_the_next_plan(runner, points):
+    result = reliability.abandoned_validation(runner, points, timeout_s=3.0)
+    print(result)
+    assert result['abandoned'].startswith('validate:'), result
+    assert result['next_succeeded'], result
+    assert result['next_plan_s'] < 60.0, result       # behind the whole abandoned validation: minutes
+
+
+def test_a_selector_stopped_aborts_its_goals(runner, points):
+    result = reliability.selector_stopped(runner, points, signal.SIGTERM)
+    print(result)
+    assert result['status'] == 'ABORTED' and 'shutting down' in result['message'], result
+    assert result['seconds'] < FAULT_LIMIT_S, result
+
+
+def test_a_selector_killed_vanishes_for_its_clients_and_comes_back(runner, points):
+    result = reliability.selector_stopped(runner, points, signal.SIGKILL)      # restarts it
+    print(result)
+    assert result['status'] == 'server gone', result
+    assert result['seconds'] < FAULT_LIMIT_S, result
+    assert _plan(runner, points).success
+
+
 def test_a_peer_stopped_mid_validation_fails_the_stage_within_2_s(runner, points):
-    result = reliability.dead_peer(runner, points, signal.SIGINT)      # leaves physics down: the last test
+    result = reliability.dead_peer(runner, points, signal.SIGINT)
     print(result)
     assert result['message'].startswith('validate:') and 'went away' in result['message'], result
     assert result['seconds'] < 2.0, result
+    reliability.restart_node(runner, 'physics_node')
+
+
+def test_a_peer_killed_mid_validation_fails_the_stage_quickly(runner, points):
+    result = reliability.dead_peer(runner, points, signal.SIGKILL)      # leaves physics down: the last test
+    print(result)
+    assert result['message'].startswith('validate: /dexgrasp/validate_grasps went away'), result
+    assert result['seconds'] < FAULT_LIMIT_S, result
+    assert result['workers_left_after_5_s'] == 0, result

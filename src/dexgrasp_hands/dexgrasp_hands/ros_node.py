@@ -11,8 +11,12 @@
   ``close`` hook runs (e.g. the physics worker pool), the node is destroyed and rclpy shut down, and the
   process exits with code 0 within about a second, without a traceback. rclpy's own signal handlers are not
   installed, so no ``KeyboardInterrupt`` can land in the middle of the teardown.
+- A node that dies without saying goodbye (SIGKILL, a crash) leaves every other process's ROS graph within
+  about 1 s, not Fast DDS's default 20 s: the node's DDS participant announces a 1 s lease
+  (``config/fastdds_peer_lease.xml``, see ``use_peer_lease``), so a plan waiting on it fails within 2 s.
 """
 import os
+from pathlib import Path
 import signal
 import sys
 import threading
@@ -22,13 +26,28 @@ import traceback
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 STARTUP_REFUSED_EXIT_CODE = 2
+PEER_LEASE_PROFILE = 'config/fastdds_peer_lease.xml'     # in share/dexgrasp_hands (or the source tree)
+PEER_LEASE_SWITCH = 'DEXGRASP_PEER_LEASE'               # 'dds': keep Fast DDS's own 20 s lease
+# Fast DDS reads its XML profiles from the file these name (2.x the first, 3.x the second).
+DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 # The naming rule every node shares: one object cloud topic (each node's cloud_topic parameter defaults to
 # it, relative so a namespace moves it), one status topic per node, results latched for a late RViz.
 CLOUD_TOPIC = 'object_cloud'
 STATUS_TOPIC = '~/status'
 RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A caller that gives up on a long call says so on a topic beside the service (as an action's cancel_goal):
+# std_msgs/String with the request's call_id, reliable and deep enough for a burst of abandoned calls.
+CANCEL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def cancel_topic(service_name: str) -> str:
+    """Return the topic on which callers cancel calls of ``service_name`` (resolved): ``<service>/cancel``."""
+    return f'{service_name.rstrip("/")}/cancel'
+
+
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+BEFORE_STOP_LIMIT_S = 2.5       # a node's before_stop hook gets this long; the teardown after it about 1.5 s
 
 
 class StartupParameterError(ValueError):
@@ -67,6 +86,28 @@ def _declaration_refusal(error) -> str | None:
     return str(StartupParameterError(name, text))
 
 
+def use_peer_lease(environ=os.environ) -> str | None:
+    """Make this process's DDS participant announce the short lease; return the profile used, or None.
+
+    The lease is the time after which the *other* processes drop this one when they hear nothing from it, so
+    every node sets it for itself (clients need nothing). It must be set before ``rclpy.init``. A profile of
+    the user's (either Fast DDS variable set) wins, and ``DEXGRASP_PEER_LEASE=dds`` keeps Fast DDS's default.
+    """
+    from .assets import package_file
+    if environ.get(PEER_LEASE_SWITCH, '').lower() == 'dds':
+        return None
+    if any(environ.get(name) for name in DDS_PROFILE_VARIABLES):
+        return None
+    if 'fastrtps' not in environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp'):   # Fast DDS is the default
+        return None
+    profile = package_file('dexgrasp_hands', PEER_LEASE_PROFILE, Path(__file__).resolve().parents[1])
+    if not profile.is_file():
+        return None
+    for name in DDS_PROFILE_VARIABLES:
+        environ[name] = str(profile)
+    return str(profile)
+
+
 class _Stopper:
     """Signal handler: the first signal asks the node to stop; later ones change nothing."""
 
@@ -84,9 +125,10 @@ class _Stopper:
 
 
 def run_node(make_node, num_threads: int | None = None, close=None, args=None,
-             exit_process: bool = True) -> int:
+             exit_process: bool = True, before_stop=None) -> int:
     """Build the node with ``make_node()``, spin it on a MultiThreadedExecutor until a signal, stop cleanly.
 
+    ``before_stop(node)`` runs first, while the executor still spins (a node answers the requests it holds);
     ``close(node)`` runs after the executor stopped and before the node is destroyed. Returns the exit code
     (0 after a signal, 2 after a refused start-up parameter). With ``exit_process`` (a node's ``main``), the
     process ends right after the teardown with that code: interpreter finalization (seconds with torch,
@@ -101,6 +143,7 @@ def run_node(make_node, num_threads: int | None = None, close=None, args=None,
         signal.signal(number, stopper)
     program = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else 'node'
     node, executor, code = None, None, 1
+    use_peer_lease()
     try:
         rclpy.init(args=args if args is not None else sys.argv,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -129,6 +172,8 @@ def run_node(make_node, num_threads: int | None = None, close=None, args=None,
         code = 1
     finally:
         stopper.spinning = True          # from here on a signal only sets the flag
+        if node is not None and executor is not None and before_stop is not None:
+            _stop_while_spinning(node, executor, before_stop)
         _teardown(node, executor, close)
         if exit_process:
             for number in _STOP_SIGNALS:
@@ -137,6 +182,24 @@ def run_node(make_node, num_threads: int | None = None, close=None, args=None,
             sys.stderr.flush()
             os._exit(code)
     return code
+
+
+def _stop_while_spinning(node, executor, before_stop, limit_s: float = BEFORE_STOP_LIMIT_S) -> None:
+    """Run ``before_stop(node)`` in a thread while this one spins: answers go out through the executor.
+
+    (rclpy sends an action's result from a task on the executor, so a stopped executor would never send it.)
+    """
+    finished = threading.Event()
+
+    def run():
+        try:
+            _run_hook('before_stop', before_stop, node)
+        finally:
+            finished.set()
+    threading.Thread(target=run, name='before-stop', daemon=True).start()
+    deadline = time.monotonic() + limit_s
+    while not finished.is_set() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
 
 
 def _teardown(node, executor, close) -> None:
@@ -148,10 +211,7 @@ def _teardown(node, executor, close) -> None:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
     if node is not None and close is not None:
-        try:
-            close(node)
-        except Exception as error:  # the process is ending: say what failed, do not hang on it
-            print(f'shutdown: {type(error).__name__}: {error}', file=sys.stderr, flush=True)
+        _run_hook('close', close, node)
     if node is not None:
         node.destroy_node()
     rclpy.try_shutdown()
@@ -159,3 +219,10 @@ def _teardown(node, executor, close) -> None:
     for thread in threading.enumerate():
         if thread is not threading.current_thread() and not thread.daemon:
             thread.join(timeout=max(0.0, deadline - time.monotonic()))
+
+
+def _run_hook(name: str, hook, node) -> None:
+    try:
+        hook(node)
+    except Exception as error:  # the process is ending: say what failed, do not hang on it
+        print(f'shutdown ({name}): {type(error).__name__}: {error}', file=sys.stderr, flush=True)

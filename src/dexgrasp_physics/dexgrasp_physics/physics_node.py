@@ -10,14 +10,17 @@ refusal also to /rosout.
 The node keeps serving. A bad parameter at start-up ends the process with one line naming it; SIGINT/SIGTERM
 stop it and its worker processes cleanly (``dexgrasp_hands.ros_node``).
 """
+import collections
+import math
 import sys
+import threading
 import time
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 import torch
@@ -26,7 +29,8 @@ import trimesh
 from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import run_node, StartupParameterError
+from dexgrasp_hands.ros_node import (
+    cancel_topic, CANCEL_QOS, CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC)
 from dexgrasp_msgs.msg import GraspArray
 from dexgrasp_msgs.srv import ValidateGrasps
 
@@ -34,22 +38,43 @@ from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
 from .collision import DecompositionError
 from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
 from .reconstruction import ReconstructionError
-from .validator import DEFAULT_OBJECT_CACHE_SIZE, GraspInputError, PhysicsValidator
+from .validator import DEFAULT_OBJECT_CACHE_SIZE, GraspInputError, PhysicsValidator, ValidationStopped
 
 NODE_NAME = 'physics_node'
 SERVICE = 'validate_grasps'
-CLOUD_TOPIC = 'object_cloud'          # default of the cloud_topic parameter, the same on every node
 CANDIDATES_TOPIC = 'grasp_candidates'
 VALIDATED_TOPIC = 'validated_grasps'
-STATUS_TOPIC = '~/status'
-RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
 
 
 class BadRequest(ValueError):
     """A request the node refuses, with the reason for the caller."""
+
+
+class CancelledCalls:
+    """The call ids callers cancelled: the latest MAX_CANCELLED, so a stream of cancels cannot grow it."""
+
+    MAX_CANCELLED = 1024
+
+    def __init__(self):
+        """Start empty."""
+        self._ids = collections.OrderedDict()
+        self._lock = threading.Lock()
+
+    def add(self, call_id: str) -> None:
+        """Remember one cancelled id (an empty one means nothing)."""
+        if not call_id:
+            return
+        with self._lock:
+            self._ids[call_id] = None
+            while len(self._ids) > self.MAX_CANCELLED:
+                self._ids.popitem(last=False)
+
+    def __contains__(self, call_id: str) -> bool:
+        """Whether the caller cancelled this call."""
+        with self._lock:
+            return call_id in self._ids
 
 
 def _mesh_from_msg(mesh_msg) -> trimesh.Trimesh | None:
@@ -94,6 +119,11 @@ class PhysicsNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         work = MutuallyExclusiveCallbackGroup()        # one validation at a time: they share the workers
         self._service = self.create_service(ValidateGrasps, SERVICE, self._on_validate, callback_group=work)
+        # A caller that gave up (timed out, cancelled) names its call here; delivered while a validation runs.
+        self._cancelled = CancelledCalls()
+        self._cancel_subscription = self.create_subscription(
+            String, cancel_topic(self.resolve_service_name(SERVICE)), self._on_cancel, CANCEL_QOS,
+            callback_group=MutuallyExclusiveCallbackGroup())
         self._latest_cloud = None
         self._cloud_subscription = self.create_subscription(
             PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud, qos_profile_sensor_data,
@@ -103,7 +133,8 @@ class PhysicsNode(Node):
                                               callback_group=work)
         self._publisher = self.create_publisher(GraspArray, VALIDATED_TOPIC, RESULT_QOS)
         self._status = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
-        self.get_logger().info(f'serving {self.resolve_service_name(self._service.srv_name)}; topics '
+        self.get_logger().info(f'serving {self.resolve_service_name(self._service.srv_name)} (cancel on '
+                               f'{self._cancel_subscription.topic_name}); topics '
                                f'{self._cloud_subscription.topic_name} + {candidates.topic_name} -> '
                                f'{self._publisher.topic_name} (outcomes on {self._status.topic_name}); '
                                f'{self._validator.params.protocol_tag}, '
@@ -185,14 +216,14 @@ class PhysicsNode(Node):
         return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points,
                                               viewpoint=viewpoint)
 
-    def _validate(self, grasps_msg: GraspArray, cloud_msg, mesh_msg):
+    def _validate(self, grasps_msg: GraspArray, cloud_msg, mesh_msg, stop=None):
         if not grasps_msg.grasps:
             raise BadRequest('grasp array is empty; send at least one grasp')
         hand = hand_spec(grasps_msg.grasps[0].hand_name).name
         joint_names = self._validator.hand_model(hand).joint_names
         grasps = msg_to_grasp_set(grasps_msg, joint_names)
         target = self._target(cloud_msg, mesh_msg, grasps_msg.header.frame_id)
-        result, _ = self._validator.validate(grasps, target)
+        result, _ = self._validator.validate(grasps, target, stop=stop)
         pregrasp = self._validator.hand_model(hand).pregrasp_theta(torch.as_tensor(result.theta)).numpy()
         message = grasp_set_to_msg(result, joint_names, grasps_msg.header, grasps_msg.request_id, pregrasp,
                                    hand_model=self._validator.hand_model(hand))
@@ -201,10 +232,15 @@ class PhysicsNode(Node):
     def _on_validate(self, request, response):
         started = time.perf_counter()
         try:
-            response.grasps, result = self._validate(request.grasps, request.cloud, request.mesh)
+            stop = self._stop_check(request, time.monotonic())
+            response.grasps, result = self._validate(request.grasps, request.cloud, request.mesh, stop)
             response.num_valid = int(result.extras['valid'].sum())
             response.success = True
             response.message = self._outcome(result)
+        except ValidationStopped as error:
+            response.success = False
+            response.message = f'stopped: {error}'
+            self.get_logger().info(f'stopped a validation of {len(request.grasps.grasps)} grasps: {error}')
         except INPUT_ERRORS + (BadRequest,) as error:
             response.success = False
             response.message = str(error)
@@ -215,6 +251,24 @@ class PhysicsNode(Node):
             self.get_logger().error(response.message)
         response.elapsed_s = time.perf_counter() - started
         return response
+
+    def _on_cancel(self, msg: String) -> None:
+        self._cancelled.add(msg.data)
+
+    def _stop_check(self, request, received: float):
+        """Return the validation's stop check: the caller's timeout passed, or it cancelled the call."""
+        timeout_s, call_id = float(request.timeout_s), request.call_id
+        if not (timeout_s >= 0.0 and math.isfinite(timeout_s)):
+            raise BadRequest(f'timeout_s is {timeout_s}; expected seconds >= 0 (0: no limit)')
+
+        def stop():
+            if call_id and call_id in self._cancelled:
+                return f'call {call_id!r} was cancelled by its caller'
+            waited = time.monotonic() - received
+            if timeout_s and waited > timeout_s:
+                return f"the caller's timeout_s {timeout_s:g} s passed ({waited:.1f} s)"
+            return None
+        return stop
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         self._latest_cloud = msg

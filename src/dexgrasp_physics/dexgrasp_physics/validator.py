@@ -49,6 +49,10 @@ class GraspInputError(ValueError):
     """Grasps that cannot be validated (wrong joint count, NaN, no grasps); the message says why."""
 
 
+class ValidationStopped(RuntimeError):
+    """A validation stopped before its end because its ``stop`` check gave a reason (caller gone, cancel)."""
+
+
 class ObjectInputError(GraspInputError):
     """An object mesh that cannot be one in metres (the limits of ``dexgrasp_hands.cloud_msgs``)."""
 
@@ -191,13 +195,20 @@ class PhysicsValidator:
         return PreparedObject(mesh, ObjectGeometry(mesh), pieces, reconstruction)
 
     def validate(self, grasps: GraspSet, target: PreparedObject, record_trajectories: bool = False,
-                 params: PhysicsParams | None = None) -> tuple:
-        """Return (refined GraspSet with the verdicts in extras, ValidationDetails)."""
+                 params: PhysicsParams | None = None, stop=None) -> tuple:
+        """Return (refined GraspSet with the verdicts in extras, ValidationDetails).
+
+        ``stop()`` returns why to give up (the caller's deadline passed, it cancelled) or None; it is asked
+        before the refinement, after it, and while the workers simulate, and a reason raises
+        ValidationStopped: chunks not yet started are dropped, so the next request need not wait for them.
+        """
         params = params or self.params
         started = time.perf_counter()
         if len(grasps) > self.max_grasps:
             raise GraspInputError(f'{len(grasps)} grasps in one request; at most {self.max_grasps} '
                                   '(split the request, or raise max_grasps)')
+        stop = stop or (lambda: None)
+        _stop_if(stop)
         origin = np.asarray(target.origin_m, dtype=np.float64)
         grasps = _moved(grasps, -origin)             # into the prepared object's frame
         hand_model = self.hand_model(grasps.hand)
@@ -205,13 +216,16 @@ class PhysicsValidator:
         refined = config
         if params.refinement.enabled:
             refined = refine_grasps(hand_model, config, target.geometry, params.refinement).config
+        _stop_if(stop)
         pending = self.pool.submit(hand_model.name, hand_model.joint_names, target.pieces, params, config,
                                    refined, record_trajectories)
         # The paper's collision depth is that of the refined grasp (which includes the refinement's
         # deliberate squeeze of press_depth_m); where the controller actually holds it is kept beside it.
         # Measured while the workers simulate: this process would otherwise only wait.
         penetration = penetration_depth(hand_model, refined, target.geometry)
-        outcomes = pending.result()
+        outcomes = pending.result(stop)
+        if outcomes is None:
+            _stop_if(stop)
         settled = np.stack([o.settled_config for o in outcomes])
         result = _result_set(grasps, refined, outcomes, penetration, params)
         result.extras['settled_penetration_m'] = penetration_depth(hand_model, settled, target.geometry)
@@ -219,6 +233,12 @@ class PhysicsValidator:
         details = ValidationDetails(*configs, [o.trajectory_m for o in outcomes],
                                     time.perf_counter() - started)
         return _moved(result, origin), details
+
+
+def _stop_if(stop) -> None:
+    reason = stop()
+    if reason:
+        raise ValidationStopped(reason)
 
 
 def _check_mesh_units(mesh: trimesh.Trimesh) -> None:

@@ -5,6 +5,7 @@ part (milliseconds per grasp, single-threaded) is spread over processes, and ``s
 that the caller measures penetration while the workers simulate. Workers are started with
 ``spawn``: the node's process has DDS threads, and forking a threaded process is unsafe.
 """
+from concurrent import futures
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import os
@@ -23,6 +24,7 @@ _SCENES = {}          # per process: (hand, mesh hash, model settings) -> GraspS
 MAX_CACHED_SCENES = 32
 CHUNKS_PER_WORKER = 4
 PARENT_POLL_S = 0.2
+STOP_POLL_S = 0.1       # how often a wait for the workers asks whether its caller still wants the answer
 
 
 def _scene(hand: str, joint_names: tuple, pieces: ConvexPieces, params: PhysicsParams) -> GraspScene:
@@ -75,10 +77,25 @@ class PendingOutcomes:
         """Keep the chunks in input order (futures or lists)."""
         self._chunks = chunks
 
-    def result(self) -> list:
-        """Wait for every chunk; return the SimulationOutcomes in input order."""
+    def result(self, stop=None) -> list | None:
+        """Wait for every chunk; return the SimulationOutcomes in input order.
+
+        ``stop()`` (a reason or None) is asked every STOP_POLL_S while waiting; on a reason the chunks not yet
+        started are cancelled and None is returned (a running chunk ends in its worker, unread).
+        """
+        for chunk in self._chunks:
+            while not isinstance(chunk, list) and stop is not None and not _finished(chunk, STOP_POLL_S):
+                if stop():
+                    for other in self._chunks:
+                        if not isinstance(other, list):
+                            other.cancel()
+                    return None
         return [outcome for chunk in self._chunks
                 for outcome in (chunk if isinstance(chunk, list) else chunk.result())]
+
+
+def _finished(future, timeout_s: float) -> bool:
+    return not futures.wait([future], timeout=timeout_s).not_done
 
 
 class SimulationPool:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 from importlib import import_module
 import threading
 import time
+import uuid
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -23,7 +24,7 @@ from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
-POLL_S = 0.2        # how often a waiting plan looks at the graph (server count, cancel)
+POLL_S = 0.1        # how often a waiting plan looks at the graph (server count, cancel)
 HANDSHAKE_RESEND_S = 2.0    # a handshake request unanswered this long is sent again
 
 
@@ -94,17 +95,21 @@ def best_first(order, validate, batch: int, k: int, max_validated: int, between=
 class Planner:
     """Run plans against the peers' service clients; thread-safe, one plan per calling thread."""
 
-    def __init__(self, clients: dict, settings: PlanSettings, logger, renew_client=None, count_servers=None):
+    def __init__(self, clients: dict, settings: PlanSettings, logger, renew_client=None, count_servers=None,
+                 cancel_call=None):
         """Take the sample/validate/segment clients (rclpy service clients) and the settings.
 
         ``renew_client(stage)`` returns a fresh client for a stage; ``count_servers(service)`` says how many
         servers the graph lists. When that count changes during a wait (a peer died or came back, and DDS
         still listed the dead one when the request left), the request is sent again on a fresh client:
-        every stage is a pure function of its request, so a repeat is harmless.
+        every stage is a pure function of its request, so a repeat is harmless. ``cancel_call(service,
+        call_id)`` tells a server that a validation the plan gave up on (timeout, cancel, a lost peer) is not
+        wanted any more, so the next plans do not queue behind it.
         """
         self.clients = clients
         self.renew_client = renew_client
         self.count_servers = count_servers
+        self.cancel_call = cancel_call
         self.settings = settings
         self.logger = logger
         self._hand_models = {}
@@ -115,6 +120,7 @@ class Planner:
                          daemon=True).start()
         self._admission_lock = threading.Lock()
         self._in_flight = 0
+        self._stopping = ''             # why every plan ends now (the node is shutting down), or ''
         self._handshakes = {}           # stage -> (client, generation) whose answers are known to arrive
         self._generations = {}          # stage -> how often its server count changed
         if count_servers is not None:
@@ -158,8 +164,24 @@ class Planner:
             with self._admission_lock:
                 self._in_flight -= 1
 
+    def stop(self, reason: str, wait_s: float = 1.0) -> int:
+        """End every running plan with ``reason`` (stage 'shutdown') and refuse new ones.
+
+        A waiting plan notices within POLL_S, abandons its peer call (a validation is cancelled) and answers:
+        a service caller gets the reason, an action goal is aborted with it. Waits up to ``wait_s`` for them
+        to finish; returns how many are still running.
+        """
+        with self._admission_lock:
+            self._stopping = reason
+        deadline = time.monotonic() + wait_s
+        while self.in_flight() and time.monotonic() < deadline:
+            time.sleep(POLL_S / 2)
+        return self.in_flight()
+
     def _admit(self) -> None:
         with self._admission_lock:
+            if self._stopping:
+                raise PlanError('shutdown', self._stopping)
             limit = self.settings.max_plans_in_flight
             if self._in_flight >= limit:
                 raise PlanError('busy', f'{self._in_flight} plans in flight, at most {limit} (parameter '
@@ -191,9 +213,9 @@ class Planner:
             validated = self._validate_best_first(cloud, mesh, sampled, hand_name, points, segmented.map,
                                                   cancelled)
         else:
-            validated = self._wait(self._call('validate', ValidateGrasps.Request(
-                cloud=cloud, mesh=mesh, grasps=sampled.grasps)), self.settings.validate_timeout_s,
-                cancelled).grasps
+            request = self._validate_request(cloud, mesh, sampled.grasps)
+            validated = self._wait(self._call('validate', request), self.settings.validate_timeout_s,
+                                   cancelled).grasps
         timings['validate'] = time.monotonic() - validate_started
         self._stop_if(cancelled)
         if not best_first:
@@ -228,13 +250,17 @@ class Planner:
         def validate(batch):
             grasps = GraspArray(header=sampled.grasps.header, request_id=sampled.grasps.request_id,
                                 grasps=[sampled.grasps.grasps[i] for i in batch])
-            request = ValidateGrasps.Request(cloud=cloud, mesh=mesh, grasps=grasps)
-            return self._wait(self._call('validate', request), self.settings.validate_timeout_s,
-                              cancelled).grasps.grasps
+            return self._wait(self._call('validate', self._validate_request(cloud, mesh, grasps)),
+                              self.settings.validate_timeout_s, cancelled).grasps.grasps
 
         checked = best_first(order, validate, self.settings.validate_batch, self.settings.best_first_k,
                              self.settings.max_validated, lambda: self._stop_if(cancelled))
         return GraspArray(header=sampled.grasps.header, request_id=sampled.grasps.request_id, grasps=checked)
+
+    def _validate_request(self, cloud, mesh, grasps: GraspArray) -> ValidateGrasps.Request:
+        """Return a validation request physics stops once this plan stops waiting (timeout, cancel by id)."""
+        return ValidateGrasps.Request(cloud=cloud, mesh=mesh, grasps=grasps, call_id=uuid.uuid4().hex,
+                                      timeout_s=float(self.settings.validate_timeout_s))
 
     def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
         """Run the selection rule (task or paper, from the settings) over posed grasp messages."""
@@ -297,9 +323,12 @@ class Planner:
     # ------------------------------------------------------------------ peers
     def _call(self, stage: str, request):
         client = self.clients[stage]
-        ready = client.service_is_ready() or client.wait_for_service(timeout_sec=self.settings.service_wait_s)
-        if not ready:
-            raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
+        deadline = time.monotonic() + self.settings.service_wait_s
+        while not client.service_is_ready():        # in steps, so that a stopping node need not wait
+            self._stop_if(lambda: False)
+            if time.monotonic() >= deadline:
+                raise PlanError(stage, f'service {client.srv_name} is not available (is its node running?)')
+            client.wait_for_service(timeout_sec=POLL_S)
         servers = self._server_count(client)
         self._handshake(stage, client, servers, type(request))
         return _PendingCall(stage, client, request, servers)
@@ -319,6 +348,7 @@ class Planner:
                 return
         deadline = time.monotonic() + max(self.settings.service_wait_s, HANDSHAKE_RESEND_S)
         while time.monotonic() < deadline:
+            self._stop_if(lambda: False)
             probe = _PendingCall(stage, client, request_type(), servers)
             if probe.event.wait(HANDSHAKE_RESEND_S):
                 with self._admission_lock:
@@ -344,6 +374,9 @@ class Planner:
             if cancelled():
                 self._abandon(call)
                 raise PlanError('cancel', f'the goal was cancelled while waiting for {call.client.srv_name}')
+            if self._stopping:
+                self._abandon(call)
+                raise PlanError('shutdown', f'{self._stopping} (while waiting for {call.client.srv_name})')
             servers = self._server_count(call.client)
             if servers == 0:
                 lost_since = now if lost_since is None else lost_since
@@ -370,6 +403,9 @@ class Planner:
 
     def _abandon(self, call: '_PendingCall') -> None:
         call.client.remove_pending_request(call.future)
+        call_id = getattr(call.request, 'call_id', '')
+        if call_id and self.cancel_call is not None:
+            self.cancel_call(call.client.srv_name, call_id)
         self._renew(call.stage, call.client)
 
     def _watch_servers(self) -> None:
@@ -405,10 +441,11 @@ class Planner:
                 self._hand_models[hand_name] = HandModel(hand_name, n_surface_points=512)
             return self._hand_models[hand_name]
 
-    @staticmethod
-    def _stop_if(cancelled) -> None:
+    def _stop_if(self, cancelled) -> None:
         if cancelled():
             raise PlanError('cancel', 'the goal was cancelled')
+        if self._stopping:
+            raise PlanError('shutdown', self._stopping)
 
 
 class _PendingCall:

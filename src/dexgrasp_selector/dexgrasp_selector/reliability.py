@@ -28,6 +28,9 @@ import time
 import numpy as np
 
 CLOUD_CASES_MIN = 30
+# What each node logs once it serves (its services exist and its model is loaded).
+READY_WORDS = {'sampler_node': 'ready:', 'physics_node': 'serving', 'affordance_node': 'serving',
+               'selector_node': 'ready:'}
 
 
 @dataclass
@@ -342,16 +345,17 @@ class Runner:
             return Outcome(case, False, seconds=seconds, crashed=self.graph.dead())
         return Outcome(case, True, bool(response.success), response.message, seconds, self.graph.dead())
 
-    def set_selector_parameter(self, name: str, value: str, namespace: str = '/dexgrasp') -> bool:
-        """Set a string parameter of the selector node; return whether it took."""
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    def set_selector_parameter(self, name: str, value, namespace: str = '/dexgrasp') -> bool:
+        """Set a string, float or integer parameter of the selector node; return whether it took."""
+        from rcl_interfaces.msg import Parameter
         from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter as Value
         service = f'{namespace.rstrip("/")}/selector_node/set_parameters'
         client = self.node.create_client(SetParameters, service)
         try:
             if not client.wait_for_service(timeout_sec=10.0):
                 return False
-            value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+            value = Value(name, value=value).get_parameter_value()
             future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
             return self.spin_until(future.done, 10.0) and future.result().results[0].successful
         finally:
@@ -422,41 +426,101 @@ def concurrent_plans(runner: Runner, points: np.ndarray, count: int, timeout_s: 
 
 
 def steady_load(runner: Runner, points: np.ndarray, period_s: float, duration_s: float,
-                grace_s: float = 120.0) -> dict:
-    """One plan every ``period_s`` for ``duration_s``; latency percentiles per minute, refusals, silences."""
-    from dexgrasp_msgs.srv import PlanFunctionalGrasp
-    from std_msgs.msg import Header
-    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+                grace_s: float = 120.0, window_s: float = 60.0) -> dict:
+    """One plan every ``period_s`` for ``duration_s``; latency percentiles per window, refusals, silences.
+
+    A failure that blames a lost peer while every node runs ('went away') is a false alarm of the fast
+    failure on a dead peer: counted apart.
+    """
     sent, started = [], time.monotonic()
     while time.monotonic() - started < duration_s:
         if len(sent) * period_s <= time.monotonic() - started:
-            request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(points, Header(frame_id='camera')),
-                                                  affordance='pour', hand='allegro', num_candidates=8,
-                                                  seed=len(sent))
+            request = _plan_request(points, seed=len(sent))
             sent.append((time.monotonic(), runner.clients['plan'].call_async(request), {}))
         runner.rclpy.spin_once(runner.node, timeout_sec=0.01)
-        for at, future, done in sent:
-            if future.done() and not done:
-                done['latency_s'] = time.monotonic() - at
+        _note_latencies(sent)
     deadline = time.monotonic() + grace_s
-
-    def finished():
-        for at, future, done in sent:
-            if future.done() and not done:
-                done['latency_s'] = time.monotonic() - at
-        return all(future.done() for _, future, _ in sent)
-    runner.spin_until(lambda: finished() or time.monotonic() > deadline, grace_s + 1.0)
-    planned = [(at - started, done['latency_s']) for at, future, done in sent
-               if future.done() and not future.result().message.startswith('busy:')]
+    runner.spin_until(lambda: _note_latencies(sent) or time.monotonic() > deadline, grace_s + 1.0)
+    messages = [future.result().message if future.done() else None for _, future, _ in sent]
+    planned = [(at - started, done['latency_s']) for (at, _, done), message in zip(sent, messages)
+               if message is not None and not message.startswith('busy:')]
     latencies = np.array([latency for _, latency in planned])
+    windows = [np.array([latency for at, latency in planned if start <= at < start + window_s])
+               for start in np.arange(0.0, duration_s, window_s)]
     halves = [np.array([latency for at, latency in planned if (at < duration_s / 2) == first])
               for first in (True, False)]
-    p95 = lambda values: float(np.percentile(values, 95)) if len(values) else float('nan')  # noqa: E731
-    return {'sent': len(sent), 'answered': sum(f.done() for _, f, _ in sent),
-            'busy': sum(f.done() and f.result().message.startswith('busy:') for _, f, _ in sent),
+    return {'sent': len(sent), 'answered': sum(m is not None for m in messages),
+            'busy': sum(m is not None and m.startswith('busy:') for m in messages),
             'succeeded': sum(f.done() and f.result().success for _, f, _ in sent),
-            'p50_s': float(np.median(latencies)) if len(latencies) else float('nan'), 'p95_s': p95(latencies),
-            'p95_first_half_s': p95(halves[0]), 'p95_second_half_s': p95(halves[1]), 'period_s': period_s}
+            'peer_false_alarms': sum(m is not None and 'went away' in m for m in messages),
+            'failures': sorted({m.split(';')[0][:100] for (_, f, _), m in zip(sent, messages)
+                                if m is not None and not f.result().success and not m.startswith('busy:')}),
+            'p50_s': float(np.median(latencies)) if len(latencies) else float('nan'),
+            'p95_s': _p95(latencies),
+            'p95_first_half_s': _p95(halves[0]), 'p95_second_half_s': _p95(halves[1]),
+            'p95_per_window_s': [_p95(w) for w in windows], 'window_s': window_s, 'period_s': period_s}
+
+
+def _note_latencies(sent: list) -> bool:
+    """Record the latency of every plan answered since the last look; return whether all are answered."""
+    for at, future, done in sent:
+        if future.done() and not done:
+            done['latency_s'] = time.monotonic() - at
+    return all(future.done() for _, future, _ in sent)
+
+
+def _p95(values) -> float:
+    return float(np.percentile(values, 95)) if len(values) else float('nan')
+
+
+def repeated_requests(runner: Runner, points: np.ndarray, grasps, count: int, reports: int = 4) -> dict:
+    """Send ``count`` good requests one after the other, in turn to the four services; memory along the way.
+
+    Returns the resident (VmRSS) and peak (VmHWM) memory of every node (with its workers) before, after each
+    ``count / reports`` requests, the answers that failed, and the seconds taken.
+    """
+    from dexgrasp_msgs.srv import SampleGrasps, SegmentAffordance, ValidateGrasps
+    cloud = _plan_request(points).cloud
+    grasps = _in_frame(grasps, cloud.header.frame_id)
+    requests = [('sample', SampleGrasps.Request(cloud=cloud, hand='allegro', num_grasps=4, seed=0)),
+                ('segment', SegmentAffordance.Request(cloud=cloud, text='pour')),
+                ('validate', ValidateGrasps.Request(cloud=cloud, grasps=grasps)),
+                ('plan', _plan_request(points))]
+    started = time.monotonic()
+    memory = [(0, runner.graph.memory_mb('VmRSS'), runner.graph.memory_mb('VmHWM'))]
+    failed, every = {}, max(1, count // reports)
+    for k in range(count):
+        service, request = requests[k % len(requests)]
+        outcome = runner.run(Case(service, f'repeat {k}', request, 'accept'), 300.0)
+        if not (outcome.answered and outcome.success):
+            reason = f'{service}: {outcome.message[:80] or "no answer"}'
+            failed[reason] = failed.get(reason, 0) + 1
+        if (k + 1) % every == 0 or k + 1 == count:
+            memory.append((k + 1, runner.graph.memory_mb('VmRSS'), runner.graph.memory_mb('VmHWM')))
+    return {'count': count, 'seconds': time.monotonic() - started, 'failed': failed, 'memory': memory}
+
+
+def _in_frame(grasps, frame_id: str):
+    import copy
+    grasps = copy.deepcopy(grasps)
+    grasps.header.frame_id = frame_id
+    for grasp in grasps.grasps:
+        grasp.pose.header.frame_id = frame_id
+    return grasps
+
+
+def format_repeated(result: dict) -> str:
+    """Return the memory table of ``repeated_requests`` (markdown)."""
+    names = list(result['memory'][0][1])
+    lines = [f'memory over {result["count"]} requests (sample, segment, validate, plan in turn; '
+             f'{result["seconds"]:.0f} s; {sum(result["failed"].values())} failed'
+             + (f': {result["failed"]}' if result['failed'] else '')
+             + '), MB resident (VmRSS) / peak (VmHWM):',
+             '', '| after requests | ' + ' | '.join(names) + ' |', '|---|' + '---|' * len(names)]
+    for done, rss, hwm in result['memory']:
+        lines.append(f'| {done} | ' + ' | '.join(f'{rss.get(n, 0):.0f} / {hwm.get(n, 0):.0f}' for n in names)
+                     + ' |')
+    return '\n'.join(lines)
 
 
 def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 60.0) -> dict:
@@ -478,9 +542,7 @@ def _kill_mid_validation(runner, request, sig: int, timeout_s: float) -> dict:
     future = runner.clients['plan'].call_async(request)
     physics = runner.graph.process('physics_node')
     # Sampling 512 ShadowHand grasps takes a while; validating them takes minutes: wait for validation.
-    runner.spin_until(lambda: future.done(), 2.0)
-    runner.spin_until(lambda: future.done() or _cpu_busy(physics.pid), 60.0)
-    runner.spin_until(lambda: future.done(), 1.0)
+    _wait_for_validation(runner, future.done)
     if future.done():
         return {'signal': signal.Signals(sig).name, 'seconds': float('nan'),
                 'message': f'answered before the kill: {future.result().message}'}
@@ -497,6 +559,123 @@ def _kill_mid_validation(runner, request, sig: int, timeout_s: float) -> dict:
     return {'signal': signal.Signals(sig).name, 'seconds': seconds if answered else float('inf'),
             'message': future.result().message if answered else f'no answer in {timeout_s:.0f} s',
             'workers': len(workers), 'workers_left_after_5_s': sum(_alive(pid) for pid in workers)}
+
+
+def restart_node(runner: Runner, name: str, timeout_s: float = 300.0) -> None:
+    """Start a stopped or killed node again and wait until the graph answers through it."""
+    runner.graph.restart(name)
+    log = runner.graph.log_path(f'{name}_restarted')
+    if not runner.spin_until(lambda: READY_WORDS[name] in log.read_text(), timeout_s):
+        raise TimeoutError(f'{name} not ready {timeout_s:.0f} s after its restart: {log.read_text()[-500:]}')
+    runner.wait_for_servers(timeout_s)
+
+
+def _plan_request(points: np.ndarray, hand: str = 'allegro', candidates: int = 8, seed: int = 0):
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp
+    from std_msgs.msg import Header
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    cloud = xyz_to_cloud(points, Header(frame_id='camera'))
+    return PlanFunctionalGrasp.Request(cloud=cloud, affordance='pour', hand=hand, num_candidates=candidates,
+                                       seed=seed)
+
+
+def _wait_for_validation(runner: Runner, done) -> None:
+    """Return once the physics node burns CPU (validating) or ``done()``; sampling comes first."""
+    physics = runner.graph.process('physics_node')
+    runner.spin_until(done, 2.0)
+    runner.spin_until(lambda: done() or _cpu_busy(physics.pid), 60.0)
+    runner.spin_until(done, 1.0)
+
+
+def abandoned_validation(runner: Runner, points: np.ndarray, timeout_s: float = 3.0) -> dict:
+    """Let a plan give up on a long validation (its validate_timeout_s); time the next plan.
+
+    The first plan validates all 512 ShadowHand candidates (minutes) with ``validate_timeout_s`` = timeout_s;
+    the second, sent as soon as the first failed, is an ordinary best-first plan. Without cancellation it
+    queued behind the whole abandoned validation.
+    """
+    runner.set_selector_parameter('validation', 'all')
+    runner.set_selector_parameter('validate_timeout_s', float(timeout_s))
+    try:
+        first = runner.clients['plan'].call_async(_plan_request(points, 'shadowhand', 512, seed=1))
+        runner.spin_until(first.done, 300.0)
+    finally:
+        runner.set_selector_parameter('validation', 'best_first')
+        runner.set_selector_parameter('validate_timeout_s', 120.0)
+    started = time.monotonic()
+    second = runner.clients['plan'].call_async(_plan_request(points))
+    runner.spin_until(second.done, 300.0)
+    answer = lambda future: future.result().message if future.done() else 'no answer'  # noqa: E731
+    return {'abandoned': answer(first), 'next_plan_s': time.monotonic() - started,
+            'next_plan': answer(second), 'next_succeeded': second.done() and second.result().success}
+
+
+def stopped_validation(runner: Runner, grasps, points: np.ndarray, how: str) -> dict:
+    """Stop a 1024-grasp ValidateGrasps call by its ``timeout_s`` (how='timeout') or a cancel by call id.
+
+    Returns the seconds from the stop (the timeout's end, or the cancel) to the answer, and the answer.
+    """
+    import copy
+    from dexgrasp_msgs.srv import ValidateGrasps
+    from std_msgs.msg import Header, String
+    from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+    from dexgrasp_hands.ros_node import cancel_topic, CANCEL_QOS
+    many = copy.deepcopy(grasps)
+    many.grasps = [copy.deepcopy(grasps.grasps[i % len(grasps.grasps)]) for i in range(1024)]
+    timeout_s = 2.0 if how == 'timeout' else 0.0
+    request = ValidateGrasps.Request(cloud=xyz_to_cloud(points, Header(frame_id=grasps.header.frame_id)),
+                                     grasps=many, timeout_s=timeout_s, call_id=f'reliability-{how}')
+    publisher = runner.node.create_publisher(String, cancel_topic(runner.clients['validate'].srv_name),
+                                             CANCEL_QOS)
+    try:
+        runner.spin_until(lambda: publisher.get_subscription_count() > 0, 10.0)
+        future = runner.clients['validate'].call_async(request)
+        sent = time.monotonic()
+        if how == 'cancel':
+            _wait_for_validation(runner, future.done)
+            publisher.publish(String(data=request.call_id))
+        stop_at = sent + timeout_s if how == 'timeout' else time.monotonic()
+        runner.spin_until(future.done, 300.0)
+        return {'how': how, 'after_stop_s': time.monotonic() - stop_at,
+                'message': future.result().message if future.done() else 'no answer'}
+    finally:
+        runner.node.destroy_publisher(publisher)
+
+
+def selector_stopped(runner: Runner, points: np.ndarray, sig: int) -> dict:
+    """Stop the selector with ``sig`` while an action goal waits on physics; return what the client saw.
+
+    SIGINT/SIGTERM: the goal's status and message and the seconds to them. SIGKILL (no answer possible):
+    the seconds until the client sees the action server gone. The selector is started again afterwards.
+    """
+    from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
+    runner.set_selector_parameter('validation', 'all')
+    request = _plan_request(points, 'shadowhand', 512, seed=2)
+    goal = runner.action.send_goal_async(PlanAction.Goal(cloud=request.cloud, affordance=request.affordance,
+                                                         hand=request.hand, num_candidates=512, seed=2))
+    runner.spin_until(goal.done, 30.0)
+    result = goal.result().get_result_async()
+    _wait_for_validation(runner, result.done)
+    selector = runner.graph.process('selector_node')
+    os.kill(selector.pid, sig)
+    stopped = time.monotonic()
+    if sig == signal.SIGKILL:
+        gone = runner.spin_until(lambda: not runner.action.server_is_ready(), 60.0)
+        outcome = {'seconds': time.monotonic() - stopped if gone else float('inf'),
+                   'status': 'server gone' if gone else 'server still listed after 60 s', 'message': ''}
+    else:
+        answered = runner.spin_until(result.done, 60.0)
+        response = result.result() if answered else None
+        outcome = {'seconds': time.monotonic() - stopped if answered else float('inf'),
+                   'status': _GOAL_STATUS.get(response.status, str(response.status)) if answered else 'none',
+                   'message': response.result.message if answered else 'no answer in 60 s'}
+    selector.wait(timeout=30)
+    restart_node(runner, 'selector_node')
+    runner.set_selector_parameter('validation', 'best_first')
+    return dict(outcome, signal=signal.Signals(sig).name)
+
+
+_GOAL_STATUS = {4: 'SUCCEEDED', 5: 'CANCELED', 6: 'ABORTED'}
 
 
 def _alive(pid: int) -> bool:
@@ -635,7 +814,11 @@ def format_table(table: dict, concurrency: dict, peers: list, memory: dict, load
         lines.append(f'steady load: {w["sent"]} plans, one every {w["period_s"]:g} s: {w["answered"]} '
                      f'answered ({w["succeeded"]} succeeded, {w["busy"]} busy), p50 {w["p50_s"]:.1f} s, p95 '
                      f'{w["p95_s"]:.1f} s (first half {w["p95_first_half_s"]:.1f} s, second half '
-                     f'{w["p95_second_half_s"]:.1f} s)')
+                     f'{w["p95_second_half_s"]:.1f} s); false alarms of a lost peer: '
+                     f'{w["peer_false_alarms"]}')
+        lines.append(f'  p95 per {w["window_s"]:g} s: '
+                     + ', '.join(f'{value:.1f}' for value in w['p95_per_window_s']) + ' s')
+        lines += [f'  failed: {message}' for message in w['failures']]
     for peer in peers:
         lines.append(f'dead peer ({peer["signal"]} to physics_node mid-validation): answered after '
                      f'{peer["seconds"]:.2f} s: {peer["message"][:200]}; its simulation workers still '
@@ -647,11 +830,23 @@ def format_table(table: dict, concurrency: dict, peers: list, memory: dict, load
     return '\n'.join(lines)
 
 
-def fast_liveliness_profile() -> Path:
-    """Return the opt-in Fast DDS profile with a 1 s participant lease (share/dexgrasp_selector/config)."""
-    from dexgrasp_hands.assets import package_file
-    return package_file('dexgrasp_selector', 'config/fastdds_fast_liveliness.xml',
-                        Path(__file__).resolve().parents[1])
+def run_faults(runner: Runner, points: np.ndarray, grasps) -> list:
+    """Run the abandoned-work and selector-restart scenarios; return one line each."""
+    lines = []
+    for how in ('timeout', 'cancel'):
+        r = stopped_validation(runner, grasps, points, how)
+        lines.append(f'1024-grasp validation stopped by {how}: answered {r["after_stop_s"]:.2f} s after the '
+                     f'stop: {r["message"]}')
+    r = abandoned_validation(runner, points)
+    lines.append(f'plan after one that gave up on physics (validate_timeout_s 3 s, 512 ShadowHand grasps): '
+                 f'{"succeeded" if r["next_succeeded"] else "failed"} in {r["next_plan_s"]:.1f} s; '
+                 'the first: '
+                 f'{r["abandoned"][:120]}')
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        r = selector_stopped(runner, points, sig)
+        lines.append(f'selector {r["signal"]} with an action goal open: {r["status"]} after '
+                     f'{r["seconds"]:.2f} s {r["message"][:120]}')
+    return lines
 
 
 def parse_args(argv=None):
@@ -662,14 +857,20 @@ def parse_args(argv=None):
     parser.add_argument('--concurrent', type=int, default=32)
     parser.add_argument('--services', default='sample,segment,validate,plan,action')
     parser.add_argument('--no-dead-peer', action='store_true')
-    parser.add_argument('--fast-liveliness', action='store_true',
-                        help='run the graph and this client with config/fastdds_fast_liveliness.xml '
-                             '(1 s lease)')
+    parser.add_argument('--dds-lease', action='store_true',
+                        help="run the nodes with Fast DDS's own 20 s participant lease instead of the 1 s "
+                             'one dexgrasp_hands.ros_node gives them (DEXGRASP_PEER_LEASE=dds)')
     parser.add_argument('--load-period', type=float, default=1.0, help='seconds between steady-load plans')
     parser.add_argument('--load-duration', type=float, default=120.0, help='seconds of steady load; 0: none')
     parser.add_argument('--kill-timeout', type=float, default=150.0,
                         help='seconds to wait for the answer after SIGKILL of the physics node')
     parser.add_argument('--startup-timeout', type=float, default=300.0)
+    parser.add_argument('--repeat', type=int, default=0,
+                        help='good requests sent one after the other (sample, segment, validate, plan in '
+                             'turn) with every node\'s memory before and after: 1000 for the memory check')
+    parser.add_argument('--faults', action='store_true',
+                        help='also: validations stopped by timeout and cancel, a plan after an abandoned '
+                             'one, the selector stopped (SIGTERM) and killed')
     return parser.parse_args(argv)
 
 
@@ -678,8 +879,9 @@ def main(argv=None) -> int:
     from .graph import example_cloud_path
     args = parse_args(argv)
     points = np.load(example_cloud_path())['points']
-    if args.fast_liveliness:
-        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(fast_liveliness_profile())
+    if args.dds_lease:
+        from dexgrasp_hands.ros_node import PEER_LEASE_SWITCH
+        os.environ[PEER_LEASE_SWITCH] = 'dds'
     graph = RunningGraph(args.log_dir)
     runner = None
     try:
@@ -697,16 +899,20 @@ def main(argv=None) -> int:
         load = steady_load(runner, points, args.load_period, args.load_duration) if args.load_duration else {}
         if load:
             resident.append((f'after {load["sent"]} more plans', graph.memory_mb('VmRSS')))
+        repeated = repeated_requests(runner, points, grasps, args.repeat) if args.repeat else {}
         memory = graph.memory_mb()
+        faults = run_faults(runner, points, grasps) if args.faults else []
         peers = []
         if not args.no_dead_peer:
             peers.append(dead_peer(runner, points, signal.SIGINT))
-            graph.restart('physics_node')
-            restarted = graph.log_path('physics_node_restarted')
-            runner.spin_until(lambda: 'serving' in restarted.read_text(), 300.0)
-            runner.spin_until(lambda: False, 2.0)
+            restart_node(runner, 'physics_node')
             peers.append(dead_peer(runner, points, signal.SIGKILL, timeout_s=args.kill_timeout))
+            restart_node(runner, 'physics_node')
         print(format_table(summarize(outcomes), concurrency, peers, memory, load))
+        for line in faults:
+            print(line)
+        if repeated:
+            print(format_repeated(repeated))
         for when, megabytes in resident:
             print(f'resident memory {when}: '
                   + ', '.join(f'{name} {mb:.0f} MB' for name, mb in megabytes.items()))

@@ -9,9 +9,11 @@ depth 1 and transient local, so a late RViz gets the last plan; every plan's out
 topic) goes to ``~/status``. The peers are reached at ``sample_grasps``, ``validate_grasps`` and
 ``segment_affordance`` in the same namespace (parameters ``*_service``).
 """
+import contextlib
 import itertools
 import sys
 import threading
+import time
 
 from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
 from dexgrasp_msgs.msg import AffordanceMap, Grasp, GraspArray, StageTiming
@@ -26,7 +28,8 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from dexgrasp_hands.ros_node import check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC
+from dexgrasp_hands.ros_node import (
+    cancel_topic, CANCEL_QOS, check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC)
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
 from .selection import SelectionConfig, SELECTION_MODES
@@ -37,6 +40,8 @@ EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight st
 REQUEST_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 NODE_NAME = 'selector_node'
+# A stopping node that answered requests gives DDS this long to hand the answers over before it goes.
+ANSWER_DELIVERY_S = 0.2
 SERVICE = 'plan_functional_grasp'     # the service and the action
 
 
@@ -113,10 +118,16 @@ class SelectorNode(Node):
         serve = ReentrantCallbackGroup()      # plans run concurrently, each in its own executor thread
         self._peers = ReentrantCallbackGroup()  # peer responses arrive while a plan waits
         clients = {stage: self._make_client(stage) for stage in PEER_SERVICES}
+        # Made now, not when a plan gives up: a publisher matches its subscriber only after discovery.
+        validate = clients['validate'].srv_name
+        self._cancel_publishers = {validate: self.create_publisher(String, cancel_topic(validate),
+                                                                   CANCEL_QOS)}
         self.planner = Planner(clients, self._settings(), self.get_logger(), self._make_client,
-                               self.count_services)
+                               self.count_services, self._cancel_call)
         self._latest_cloud = None
         self._cloud_lock = threading.Lock()
+        self._open_requests = 0         # service calls and action goals whose callback has not returned
+        self._open_lock = threading.Lock()
         self._request_ids = itertools.count(1)
         self._cloud_subscription = self.create_subscription(
             PointCloud2, self.get_parameter('cloud_topic').value, self._on_cloud, qos_profile_sensor_data,
@@ -148,6 +159,11 @@ class SelectorNode(Node):
         # The resolved name (namespace and remaps applied), so that messages name the service one can call.
         name = self.resolve_service_name(self.get_parameter(parameter).value)
         return self.create_client(service_type, name, callback_group=self._peers)
+
+    def _cancel_call(self, service_name: str, call_id: str) -> None:
+        publisher = self._cancel_publishers.get(service_name)
+        if publisher is not None:
+            publisher.publish(String(data=call_id))
 
     # ------------------------------------------------------------------ parameters
     def _settings(self) -> PlanSettings:
@@ -196,11 +212,42 @@ class SelectorNode(Node):
         return latest
 
     # ------------------------------------------------------------------ entry points
+    @contextlib.contextmanager
+    def _answering(self):
+        """Count a request from its arrival until its callback returns (rclpy then sends the answer)."""
+        with self._open_lock:
+            self._open_requests += 1
+        try:
+            yield
+        finally:
+            with self._open_lock:
+                self._open_requests -= 1
+
+    def wait_for_answers(self, timeout_s: float) -> bool:
+        """Wait until every request's callback has returned, then for DDS to hand the answers over."""
+        deadline = time.monotonic() + timeout_s
+        with self._open_lock:
+            had_open = self._open_requests > 0
+        while time.monotonic() < deadline:
+            with self._open_lock:
+                if self._open_requests == 0:
+                    break
+            time.sleep(0.02)
+        if had_open:
+            time.sleep(ANSWER_DELIVERY_S)
+        with self._open_lock:
+            return self._open_requests == 0
+
     def _on_plan_request(self, request, response):
-        self._run(request, response, via='service')
-        return response
+        with self._answering():
+            self._run(request, response, via='service')
+            return response
 
     def _on_goal(self, goal_handle):
+        with self._answering():
+            return self._execute_goal(goal_handle)
+
+    def _execute_goal(self, goal_handle):
         def report(stage, progress):
             goal_handle.publish_feedback(PlanAction.Feedback(stage=stage, progress=progress,
                                                              message=f'running {stage}'))
@@ -269,9 +316,15 @@ class SelectorNode(Node):
         self.markers_publisher.publish(plan_markers(result, model))
 
 
+def _answer_open_plans(node: SelectorNode) -> None:
+    """On SIGINT/SIGTERM: every running plan answers (service) or is aborted (action) before the node goes."""
+    node.planner.stop(f'{NODE_NAME} is shutting down; send the request again once it is back', wait_s=1.0)
+    node.wait_for_answers(1.0)
+
+
 def main(args=None):
     """Run the selector node with a multithreaded executor (plans wait on peers without blocking it)."""
-    sys.exit(run_node(SelectorNode, num_threads=EXECUTOR_THREADS, args=args))
+    sys.exit(run_node(SelectorNode, num_threads=EXECUTOR_THREADS, args=args, before_stop=_answer_open_plans))
 
 
 if __name__ == '__main__':
