@@ -230,10 +230,10 @@ def _grasp_cases(good_cloud, grasps, trimesh) -> list:
     from dexgrasp_msgs.srv import ValidateGrasps
     cases = []
 
-    def changed(name, change, expect='refuse', cloud=good_cloud, mesh=None):
+    def changed(name, change, expect='refuse', cloud=good_cloud, mesh=None, **fields):
         array = copy.deepcopy(grasps)
         change(array)
-        request = ValidateGrasps.Request(cloud=cloud, grasps=array)
+        request = ValidateGrasps.Request(cloud=cloud, grasps=array, **fields)
         if mesh is not None:
             request.mesh = mesh
         cases.append(Case('validate', name, request, expect))
@@ -269,6 +269,9 @@ def _grasp_cases(good_cloud, grasps, trimesh) -> list:
     box = trimesh.creation.box([0.08, 0.08, 0.1])
     changed('mesh in millimetres', lambda a: None, mesh=_mesh(box.vertices * 1000, box.faces))
     changed('no cloud, no mesh', lambda a: None, cloud=type(good_cloud)())
+    changed('negative timeout_s', lambda a: None, timeout_s=-1.0)
+    changed('NaN timeout_s', lambda a: None, timeout_s=float('nan'))
+    changed('timeout_s 1e300 and a call id', lambda a: None, 'accept', timeout_s=1e300, call_id='x' * 1000)
     return cases
 
 
