@@ -124,6 +124,8 @@ def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sph
 def test_unknown_selection_mode_is_refused():
     with pytest.raises(ValueError, match="selection mode 'best'"):
         SelectionConfig(mode='best')
+    with pytest.raises(ValueError, match="free check 'nearby'"):
+        SelectionConfig(free_check='nearby')
 
 
 def test_fast_contact_regions_equal_the_dense_ones_on_sampled_grasps():

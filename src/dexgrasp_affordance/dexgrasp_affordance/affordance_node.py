@@ -101,6 +101,9 @@ class AffordanceNode(Node):
             description='a text closer to a bare training label than to any task is taken as that label '
                         'when its similarity reaches this; texts matching neither are refused',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0)]))
+        self.declare_parameter('single_view', False, ParameterDescriptor(
+            description='the cloud is one depth view in its camera frame: the frame origin is the viewpoint '
+                        '(the normals a normals-reading network gets face it)'))
         self.declare_parameter('cloud_topic', CLOUD_TOPIC, ParameterDescriptor(
             description='object cloud input of topic mode (SensorDataQoS); relative names resolve in the '
                         'node namespace; read at start', read_only=True))
@@ -156,7 +159,8 @@ class AffordanceNode(Node):
             task = self._check_text(text)
             threshold = float(self.get_parameter('threshold').value)
             mode = self.get_parameter('text_mode').value
-            result = self.segmenter.segment_task(points, text, threshold, mode, task)
+            viewpoint = (0.0, 0.0, 0.0) if self.get_parameter('single_view').value else None
+            result = self.segmenter.segment_task(points, text, threshold, mode, task, viewpoint=viewpoint)
         message = task_map_message(result, points, cloud.header, text)
         note = (f'{task.describe()}; {int(result.hold_region.sum())} hold and '
                 f'{int(result.free_region.sum())} free of {len(points)} points')

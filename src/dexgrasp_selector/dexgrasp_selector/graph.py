@@ -209,11 +209,20 @@ def parse_args(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--cloud', type=Path, help='an .npz with "points" (N, 3); default: the shipped mug')
     parser.add_argument('--frame', default='object', help='frame_id of the cloud')
+    parser.add_argument('--single-view', action='store_true',
+                        help='the cloud is one depth view in its frame, the camera at its origin (physics, '
+                             'affordance and selector get single_view:=true, as the launch argument sets)')
     parser.add_argument('--out', type=Path, default=Path('out/plan.png'))
     parser.add_argument('--logs', type=Path, default=Path('out/graph_logs'))
     parser.add_argument('--startup-timeout', type=float, default=120.0)
     parser.add_argument('--plan-timeout', type=float, default=300.0)
     return parser.parse_args(argv)
+
+
+def single_view_args() -> dict:
+    """Return the ``--ros-args`` that tell the nodes reading it that the cloud is one camera view."""
+    return {executable: ['-p', 'single_view:=true']
+            for executable in ('physics_node', 'affordance_node', 'selector_node')}
 
 
 def main(argv=None) -> int:
@@ -222,7 +231,7 @@ def main(argv=None) -> int:
     import rclpy
     cloud_path = args.cloud or example_cloud_path()
     cloud_points = np.load(cloud_path)['points'].astype(np.float32)
-    graph = Graph.start(args.logs)
+    graph = Graph.start(args.logs, single_view_args() if args.single_view else None)
     rclpy.init()
     node = rclpy.create_node('dexgrasp_run_graph')
     try:

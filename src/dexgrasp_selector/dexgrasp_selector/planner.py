@@ -56,6 +56,7 @@ class PlanSettings:
     validate_batch: int = 8                 # best-first: grasps per ValidateGrasps call
     best_first_k: int = 1                   # best-first: stop once this many are valid
     max_validated: int = 256                # best-first: give up after validating this many
+    viewpoint: tuple | None = None          # a single view's camera in the cloud's frame (normals face it)
 
 
 @dataclass
@@ -276,7 +277,7 @@ class Planner:
         threshold = affordance_map.threshold if threshold < 0 else threshold
         config = self.settings.selection
         from dexgrasp_hands.objects import estimate_normals      # loaded at start (Planner.__init__)
-        normals = estimate_normals(points)
+        normals = estimate_normals(points, viewpoint=self.settings.viewpoint)
         try:
             if config.mode == 'task':
                 if 'hold' not in fields:

@@ -32,7 +32,7 @@ from dexgrasp_hands.ros_node import (
     cancel_topic, CANCEL_QOS, check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC)
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
-from .selection import SelectionConfig, SELECTION_MODES
+from .selection import FREE_CHECKS, SelectionConfig, SELECTION_MODES
 
 EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight stays below it
 # A burst of requests waits in the service's DDS queue until a thread takes it; at the default depth of 10 the
@@ -76,6 +76,13 @@ PARAMETERS = {
         "rim free); 'paper': the paper's rule, contact nearest the text's own region (pour: on the spout)"),
         additional_constraints=f'one of {SELECTION_MODES}')),
     'free_margin_m': (0.015, _float('task mode: a hand point this close to a free part blocks it', 0.0, 0.1)),
+    'free_check': ('aligned', ParameterDescriptor(description=(
+        "task mode: 'aligned': the margin is in aligned distance, so only a hand point in front of a free "
+        "part blocks it (a finger on a mug's outer wall leaves the inside free); 'distance': plain distance"),
+        additional_constraints=f'one of {FREE_CHECKS}')),
+    'single_view': (False, ParameterDescriptor(description=(
+        'the cloud is one depth view in its camera frame: the frame origin is the viewpoint, and the '
+        "cloud's normals are turned towards it (else towards the free side of each surface)"))),
     'validation': ('best_first', ParameterDescriptor(description=(
         "'best_first': rank the sampled grasps by the selection rule, validate them in that order "
         "validate_batch at a time and stop at the first best_first_k valid ones; 'all': validate every "
@@ -176,7 +183,9 @@ class SelectorNode(Node):
             peer_lost_s=value('peer_lost_s'),
             affordance_threshold=value('affordance_threshold'),
             selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m'),
-                                      mode=value('selection_mode'), free_margin_m=value('free_margin_m')),
+                                      mode=value('selection_mode'), free_margin_m=value('free_margin_m'),
+                                      free_check=value('free_check')),
+            viewpoint=(0.0, 0.0, 0.0) if value('single_view') else None,
             validation=value('validation'), validate_batch=value('validate_batch'),
             best_first_k=value('best_first_k'), max_validated=value('max_validated'))
 
@@ -188,6 +197,9 @@ class SelectorNode(Node):
             if parameter.name == 'selection_mode' and parameter.value not in SELECTION_MODES:
                 return SetParametersResult(successful=False, reason=f'selection_mode {parameter.value!r}: '
                                                                     f'expected one of {SELECTION_MODES}')
+            if parameter.name == 'free_check' and parameter.value not in FREE_CHECKS:
+                return SetParametersResult(successful=False, reason=f'free_check {parameter.value!r}: '
+                                                                    f'expected one of {FREE_CHECKS}')
             if parameter.name == 'hand':
                 try:
                     hand_spec(parameter.value)

@@ -20,6 +20,8 @@ ARGUMENTS = (
                                     '/camera/object_cloud for a camera outside it'),
     ('device', 'cpu', 'torch device of the learned nodes (sampler, affordance): cpu, cuda or cuda:N'),
     ('physics_workers', '0', 'simulation worker processes of physics_node; 0: one per CPU core'),
+    ('single_view', 'false', 'true: the cloud is one depth view in its camera frame (the frame origin is the '
+                             'viewpoint): physics completes the unseen side, normals face the camera'),
 )
 
 
@@ -30,6 +32,7 @@ def generate_launch_description():
     cloud_topic = LaunchConfiguration('cloud_topic')
     device = LaunchConfiguration('device')
     workers = LaunchConfiguration('physics_workers')
+    single_view = LaunchConfiguration('single_view')
     arguments = [DeclareLaunchArgument(name, default_value=default, description=description)
                  for name, default, description in ARGUMENTS]
 
@@ -39,7 +42,7 @@ def generate_launch_description():
 
     return LaunchDescription(arguments + [
         node('dexgrasp_sampler', 'sampler_node', {'hand': hand, 'device': device}),
-        node('dexgrasp_physics', 'physics_node', {'workers': workers}),
-        node('dexgrasp_affordance', 'affordance_node', {'device': device}),
-        node('dexgrasp_selector', 'selector_node', {'hand': hand}),
+        node('dexgrasp_physics', 'physics_node', {'workers': workers, 'single_view': single_view}),
+        node('dexgrasp_affordance', 'affordance_node', {'device': device, 'single_view': single_view}),
+        node('dexgrasp_selector', 'selector_node', {'hand': hand, 'single_view': single_view}),
     ])
