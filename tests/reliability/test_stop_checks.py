@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_physics import validator as validator_module
 from dexgrasp_physics.validator import PhysicsValidator, ValidationStopped
 from dexgrasp_physics.workers import PendingOutcomes
 
@@ -40,3 +41,26 @@ def test_the_physics_node_remembers_a_bounded_number_of_cancelled_calls():
     cancelled.add('')
     assert f'call-{CancelledCalls.MAX_CANCELLED + 9}' in cancelled
     assert 'call-0' not in cancelled and '' not in cancelled
+
+
+def test_refinement_in_parts_gives_the_same_bits_as_one_batch():
+    import trimesh
+    from dexgrasp_physics.refinement import refine_grasps
+    cylinder = trimesh.creation.cylinder(radius=0.03, height=0.12, sections=24)
+    validator = PhysicsValidator(workers=1)
+    target = validator.prepare_object(mesh=cylinder)
+    model = validator.hand_model('ezgripper')
+    n = validator_module.STOP_CHECK_GRASPS + 44
+    rng = np.random.default_rng(0)
+    grasps = GraspSet('ezgripper', np.repeat(np.eye(3)[None], n, 0), rng.normal(scale=0.06, size=(n, 3)),
+                      np.zeros((n, model.dof)))
+    config = validator_module._initial_config(model, grasps)
+    refine = lambda part: refine_grasps(model, part, target.geometry,  # noqa: E731
+                                        validator.params.refinement).config
+    asked = []
+    in_parts = validator_module._in_parts(refine, config, lambda: asked.append(1))
+    np.testing.assert_array_equal(in_parts, refine(config))
+    assert len(asked) == 2
+    with pytest.raises(ValidationStopped):
+        validator_module._in_parts(refine, config, lambda: 'stop' if asked.append(1) or len(asked) > 3
+                                   else None)

@@ -40,6 +40,7 @@ NEAR_SURFACE_M = 0.01          # hand points farther out than this cannot be ins
 MAX_JOINT_RAD = 2 * np.pi       # no hand joint turns further: a larger angle is degrees or garbage
 OBJECT_LIMITS = DEFAULT_CHECK   # the object size limits every node shares
 MAX_GRASPS_PER_REQUEST = 1024  # = the selector's max_candidates and the sampler's MAX_GRASPS (minutes of CPU)
+STOP_CHECK_GRASPS = 256         # grasps refined or measured between two looks at the caller's stop check
 # Prepared objects kept in memory (a robot sends the same cloud with every batch of a plan, and plans the same
 # object again): each holds a mesh, its distance queries and convex pieces, a few MB.
 DEFAULT_OBJECT_CACHE_SIZE = 16
@@ -199,8 +200,9 @@ class PhysicsValidator:
         """Return (refined GraspSet with the verdicts in extras, ValidationDetails).
 
         ``stop()`` returns why to give up (the caller's deadline passed, it cancelled) or None; it is asked
-        before the refinement, after it, and while the workers simulate, and a reason raises
-        ValidationStopped: chunks not yet started are dropped, so the next request need not wait for them.
+        every STOP_CHECK_GRASPS grasps of the refinement and penetration passes and every 0.1 s while the
+        workers simulate, and a reason raises ValidationStopped: simulation chunks not yet started are
+        dropped, so the next request need not wait for them.
         """
         params = params or self.params
         started = time.perf_counter()
@@ -215,24 +217,44 @@ class PhysicsValidator:
         config = _initial_config(hand_model, grasps)
         refined = config
         if params.refinement.enabled:
-            refined = refine_grasps(hand_model, config, target.geometry, params.refinement).config
+            refined = _in_parts(lambda part: refine_grasps(hand_model, part, target.geometry,
+                                                           params.refinement).config, config, stop)
         _stop_if(stop)
         pending = self.pool.submit(hand_model.name, hand_model.joint_names, target.pieces, params, config,
                                    refined, record_trajectories)
         # The paper's collision depth is that of the refined grasp (which includes the refinement's
         # deliberate squeeze of press_depth_m); where the controller actually holds it is kept beside it.
         # Measured while the workers simulate: this process would otherwise only wait.
-        penetration = penetration_depth(hand_model, refined, target.geometry)
+        measure = lambda part: penetration_depth(hand_model, part, target.geometry)  # noqa: E731
+        try:
+            penetration = _in_parts(measure, refined, stop)
+        except ValidationStopped:
+            pending.cancel()
+            raise
         outcomes = pending.result(stop)
         if outcomes is None:
             _stop_if(stop)
         settled = np.stack([o.settled_config for o in outcomes])
         result = _result_set(grasps, refined, outcomes, penetration, params)
-        result.extras['settled_penetration_m'] = penetration_depth(hand_model, settled, target.geometry)
+        result.extras['settled_penetration_m'] = _in_parts(measure, settled, stop)
         configs = [_moved_config(c, origin) for c in (config, refined, settled)]
         details = ValidationDetails(*configs, [o.trajectory_m for o in outcomes],
                                     time.perf_counter() - started)
         return _moved(result, origin), details
+
+
+def _in_parts(function, config: np.ndarray, stop) -> np.ndarray:
+    """Return ``function(config)`` computed STOP_CHECK_GRASPS rows at a time, asking ``stop`` before each.
+
+    Every row is computed on its own (the refinement and the penetration are per grasp), so the parts give
+    the same bits as one batch (checked on 1024 Allegro grasps); a stop waits for one part, not the batch
+    (1024 grasps: 14 s of refinement and 5 s of penetration on the loaded 2-core machine).
+    """
+    parts = []
+    for start in range(0, len(config), STOP_CHECK_GRASPS):
+        _stop_if(stop)
+        parts.append(np.asarray(function(config[start:start + STOP_CHECK_GRASPS])))
+    return np.concatenate(parts) if parts else np.asarray(function(config))
 
 
 def _stop_if(stop) -> None:

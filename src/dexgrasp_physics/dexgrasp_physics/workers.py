@@ -86,12 +86,16 @@ class PendingOutcomes:
         for chunk in self._chunks:
             while not isinstance(chunk, list) and stop is not None and not _finished(chunk, STOP_POLL_S):
                 if stop():
-                    for other in self._chunks:
-                        if not isinstance(other, list):
-                            other.cancel()
+                    self.cancel()
                     return None
         return [outcome for chunk in self._chunks
                 for outcome in (chunk if isinstance(chunk, list) else chunk.result())]
+
+    def cancel(self) -> None:
+        """Drop the chunks no worker has started (a running one ends in its worker, unread)."""
+        for chunk in self._chunks:
+            if not isinstance(chunk, list):
+                chunk.cancel()
 
 
 def _finished(future, timeout_s: float) -> bool:
