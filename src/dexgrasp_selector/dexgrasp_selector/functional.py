@@ -340,8 +340,8 @@ class FunctionalBenchmark:
         normals = self.ablation.normals_of(cloud, camera, obj.normals[truth])
         results = []
         for task in afforded_tasks(obj, self.tasks):
-            segmentation = self.ablation.segmentation_of(self.segmenter.segment_task(cloud, task_text(task)),
-                                                         task, obj.labels[truth])
+            segmented = self.segmenter.segment_task(cloud, task_text(task), viewpoint=camera)
+            segmentation = self.ablation.segmentation_of(segmented, task, obj.labels[truth])
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
             for rule in MODES:
