@@ -130,3 +130,17 @@ def test_best_first_goes_past_an_invalid_top_to_the_best_valid_one(scene):
     everything, _ = _plan(scene, 'all', valid)
     assert validated == ranked[:2 * BATCH]
     assert best_first.best.id == everything.best.id == ranked[BATCH + 1]
+
+
+def test_a_plan_estimates_the_normals_of_its_cloud_once(scene, monkeypatch):
+    import dexgrasp_hands.objects as objects
+    calls = []
+    estimate = objects.estimate_normals
+    monkeypatch.setattr(objects, 'estimate_normals',
+                        lambda points, **options: calls.append(1) or estimate(points, **options))
+    every_id = {grasp.id for grasp in scene[2].grasps}
+    first, _ = _plan(scene, 'best_first', every_id)     # ranks all candidates, then chooses among the valid
+    assert len(calls) == 1
+    monkeypatch.setattr(objects, 'estimate_normals', estimate)
+    second, _ = _plan(scene, 'best_first', every_id)    # a new planner: estimated again, the same choice
+    assert second.best.id == first.best.id

@@ -5,7 +5,9 @@ and never blocks the executor (the node runs a MultiThreadedExecutor and these c
 callback groups, so other threads deliver the responses). A missing or silent peer ends the plan with a
 message that names the stage and the service.
 """
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+import hashlib
 from importlib import import_module
 import threading
 import time
@@ -25,6 +27,7 @@ from .selection import select_functional_grasp, select_task_grasp, SelectionConf
 
 STAGES = ('sample', 'segment', 'validate', 'select')
 POLL_S = 0.1        # how often a waiting plan looks at the graph (server count, cancel)
+NORMALS_KEPT = 8            # clouds whose normals the planner keeps (concurrent plans on other clouds)
 HANDSHAKE_RESEND_S = 2.0    # a handshake request unanswered this long is sent again
 
 
@@ -115,6 +118,8 @@ class Planner:
         self.logger = logger
         self._hand_models = {}
         self._hand_lock = threading.Lock()
+        self._normals_kept = OrderedDict()       # (cloud hash, viewpoint) -> normals, see _normals
+        self._normals_lock = threading.Lock()
         # Open3D (the normals) takes over a second to import: loaded beside the node's start-up, so the node
         # serves sooner and the first plan finds it loaded (a plan that comes earlier waits for the import).
         threading.Thread(target=import_module, args=('dexgrasp_hands.objects',), name='import-normals',
@@ -276,8 +281,7 @@ class Planner:
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
         config = self.settings.selection
-        from dexgrasp_hands.objects import estimate_normals      # loaded at start (Planner.__init__)
-        normals = estimate_normals(points, viewpoint=self.settings.viewpoint)
+        normals = self._normals(points)
         try:
             if config.mode == 'task':
                 if 'hold' not in fields:
@@ -288,6 +292,28 @@ class Planner:
             return select_functional_grasp(points, normals, fields['score'], threshold, hand_points, config)
         except SelectionError as error:
             raise PlanError('select', str(error)) from error
+
+    def _normals(self, points: np.ndarray) -> np.ndarray:
+        """Return the cloud's normals, estimated once per cloud and viewpoint (kept for NORMALS_KEPT clouds).
+
+        A plan asks twice, to rank the candidates and to choose among the valid ones; one estimate took 0.3 s
+        for 2048 points and 1.2 s for 8192 on the loaded 2-core machine, most of the select stage.
+        """
+        from dexgrasp_hands.objects import estimate_normals      # loaded at start (Planner.__init__)
+        viewpoint = self.settings.viewpoint
+        digest = hashlib.sha1(np.ascontiguousarray(points).tobytes()).hexdigest()
+        key = (digest, points.shape, points.dtype.str,
+               None if viewpoint is None else tuple(float(v) for v in viewpoint))
+        with self._normals_lock:
+            if key in self._normals_kept:
+                self._normals_kept.move_to_end(key)
+                return self._normals_kept[key].copy()
+        normals = estimate_normals(points, viewpoint=viewpoint)
+        with self._normals_lock:
+            self._normals_kept[key] = normals
+            while len(self._normals_kept) > NORMALS_KEPT:
+                self._normals_kept.popitem(last=False)
+        return normals.copy()
 
     def _select(self, hand_name: str, points: np.ndarray, validated: GraspArray, affordance_map,
                 sampled_count: int) -> PlanResult:
