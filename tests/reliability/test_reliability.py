@@ -174,6 +174,15 @@ def test_a_peer_stopped_mid_validation_fails_the_stage_within_2_s(runner, points
     reliability.restart_node(runner, 'physics_node')
 
 
+def test_a_plan_queued_behind_a_busy_peer_fails_once_the_peer_is_stopped(runner, points):
+    grasps = reliability.sample_good_grasps(runner, points)
+    result = reliability.busy_peer_stopped(runner, points, grasps, signal.SIGINT)
+    print(result)
+    assert result['message'].startswith('validate:') and 'went away' in result['message'], result
+    assert result['seconds'] < FAULT_LIMIT_S, result       # was the handshake's 10 s, then the failure
+    reliability.restart_node(runner, 'physics_node')
+
+
 def test_a_peer_killed_mid_validation_fails_the_stage_quickly(runner, points):
     result = reliability.dead_peer(runner, points, signal.SIGKILL)      # leaves physics down: the last test
     print(result)

@@ -368,20 +368,45 @@ class Planner:
         arrives, and the answer is lost, so the stage waited out its whole timeout. An empty request (every
         peer refuses it at once) is sent until one is answered, for at most ``service_wait_s``; then the real
         request goes. A server set is new when the client is, or when the watcher saw the count change.
+        A server that goes away meanwhile fails the stage as in ``_wait`` (a busy server answers the probe
+        only when it is free, and may die first).
         """
         with self._admission_lock:
             key = (id(client), self._generations.get(stage, 0))
             if self._handshakes.get(stage) == key:
                 return
         deadline = time.monotonic() + max(self.settings.service_wait_s, HANDSHAKE_RESEND_S)
+        lost_since = None
         while time.monotonic() < deadline:
             self._stop_if(lambda: False)
             probe = _PendingCall(stage, client, request_type(), servers)
-            if probe.event.wait(HANDSHAKE_RESEND_S):
+            resend_at = time.monotonic() + HANDSHAKE_RESEND_S
+            while not probe.event.wait(POLL_S) and time.monotonic() < resend_at:
+                try:
+                    lost_since = self._lost_since(stage, client, lost_since)
+                except PlanError:
+                    client.remove_pending_request(probe.future)
+                    raise
+            if probe.event.is_set():
                 with self._admission_lock:
                     self._handshakes[stage] = key
                 return
             client.remove_pending_request(probe.future)
+
+    def _lost_since(self, stage: str, client, lost_since: float | None) -> float | None:
+        """Return since when ``client``'s service has had no server (None: it has one now).
+
+        Raises PlanError once that has lasted ``settings.peer_lost_s``.
+        """
+        if self._server_count(client) != 0:
+            return None
+        now = time.monotonic()
+        lost_since = now if lost_since is None else lost_since
+        if now - lost_since >= self.settings.peer_lost_s:
+            raise PlanError(stage, f'{client.srv_name} went away while the request was pending (its node '
+                                   f'stopped or died); no server for {now - lost_since:.1f} s (parameter '
+                                   'peer_lost_s)')
+        return lost_since
 
     def _wait(self, call: '_PendingCall', timeout_s: float, cancelled=lambda: False):
         """Wait for a stage's answer; raise PlanError on timeout, cancel, refusal, or a vanished service.
@@ -404,17 +429,13 @@ class Planner:
             if self._stopping:
                 self._abandon(call)
                 raise PlanError('shutdown', f'{self._stopping} (while waiting for {call.client.srv_name})')
+            try:
+                lost_since = self._lost_since(call.stage, call.client, lost_since)
+            except PlanError:
+                self._abandon(call)
+                raise
             servers = self._server_count(call.client)
-            if servers == 0:
-                lost_since = now if lost_since is None else lost_since
-                if now - lost_since >= self.settings.peer_lost_s:
-                    self._abandon(call)
-                    raise PlanError(call.stage, f'{call.client.srv_name} went away while the request was '
-                                                f'pending (its node stopped or died); no server for '
-                                                f'{now - lost_since:.1f} s (parameter peer_lost_s)')
-                continue
-            lost_since = None
-            if servers != call.servers and servers > 0:
+            if lost_since is None and servers != call.servers and servers > 0:
                 self.logger.info(f'{call.client.srv_name}: {call.servers} -> {servers} servers; '
                                  'sending again')
                 call.client.remove_pending_request(call.future)

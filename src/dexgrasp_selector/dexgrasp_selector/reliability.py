@@ -542,8 +542,9 @@ def dead_peer(runner: Runner, points: np.ndarray, sig: int, timeout_s: float = 6
 
 
 def _kill_mid_validation(runner, request, sig: int, timeout_s: float) -> dict:
-    future = runner.clients['plan'].call_async(request)
     physics = runner.graph.process('physics_node')
+    _wait_until_idle(runner, physics.pid, 120.0)        # busy now, it would be killed before our validation
+    future = runner.clients['plan'].call_async(request)
     # Sampling 512 ShadowHand grasps takes a while; validating them takes minutes: wait for validation.
     _wait_for_validation(runner, future.done)
     if future.done():
@@ -653,6 +654,8 @@ def selector_stopped(runner: Runner, points: np.ndarray, sig: int) -> dict:
     """
     from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
     runner.set_selector_parameter('validation', 'all')
+    # A killed selector cannot cancel its validation: physics stops it only at the timeout_s it was sent.
+    runner.set_selector_parameter('validate_timeout_s', ORPHAN_TIMEOUT_S)
     request = _plan_request(points, 'shadowhand', 512, seed=2)
     goal = runner.action.send_goal_async(PlanAction.Goal(cloud=request.cloud, affordance=request.affordance,
                                                          hand=request.hand, num_candidates=512, seed=2))
@@ -673,12 +676,43 @@ def selector_stopped(runner: Runner, points: np.ndarray, sig: int) -> dict:
                    'status': _GOAL_STATUS.get(response.status, str(response.status)) if answered else 'none',
                    'message': response.result.message if answered else 'no answer in 60 s'}
     selector.wait(timeout=30)
-    restart_node(runner, 'selector_node')
-    runner.set_selector_parameter('validation', 'best_first')
+    restart_node(runner, 'selector_node')           # with the default parameters
+    _wait_until_idle(runner, runner.graph.process('physics_node').pid, ORPHAN_TIMEOUT_S + 60.0)
     return dict(outcome, signal=signal.Signals(sig).name)
 
 
+def _wait_until_idle(runner: Runner, pid: int, timeout_s: float) -> bool:
+    """Spin until a process (and its children) stops burning CPU; False if it still does after timeout_s."""
+    return runner.spin_until(lambda: not _cpu_busy(pid), timeout_s)
+
+
 _GOAL_STATUS = {4: 'SUCCEEDED', 5: 'CANCELED', 6: 'ABORTED'}
+ORPHAN_TIMEOUT_S = 10.0     # validate_timeout_s while the selector is killed: its validation ends by then
+
+
+def busy_peer_stopped(runner: Runner, points: np.ndarray, grasps, sig: int, wait_s: float = 3.0) -> dict:
+    """Stop physics with ``sig`` while a plan waits in its queue behind another caller's long validation.
+
+    The plan's first call to a (re)started physics node is a handshake probe, which a busy node answers only
+    when it is free: the stage must still fail once the node has gone.
+    """
+    import copy
+    from dexgrasp_msgs.srv import ValidateGrasps
+    many = copy.deepcopy(grasps)
+    many.grasps = [copy.deepcopy(grasps.grasps[i % len(grasps.grasps)]) for i in range(1024)]
+    busy = runner.clients['validate'].call_async(ValidateGrasps.Request(
+        cloud=_plan_request(points).cloud, grasps=_in_frame(many, 'camera'), timeout_s=120.0))
+    _wait_for_validation(runner, busy.done)
+    plan = runner.clients['plan'].call_async(_plan_request(points, seed=3))
+    runner.spin_until(plan.done, wait_s)             # sampled and segmented by now, waiting on physics
+    physics = runner.graph.process('physics_node')
+    os.kill(physics.pid, sig)
+    killed = time.monotonic()
+    answered = runner.spin_until(plan.done, 60.0)
+    seconds = time.monotonic() - killed
+    physics.wait(timeout=30)
+    return {'signal': signal.Signals(sig).name, 'seconds': seconds if answered else float('inf'),
+            'message': plan.result().message if answered else 'no answer in 60 s'}
 
 
 def _alive(pid: int) -> bool:
