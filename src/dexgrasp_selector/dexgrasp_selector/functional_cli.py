@@ -117,6 +117,21 @@ def objects_flag(objects) -> str:
     return f' --objects {" ".join(objects)}' if objects else ''
 
 
+# A chosen grasp that touches a free part with at most this share of its contacts is a near miss: a
+# fingertip on the rim, not a hand over the spout (the judge fails both; the split says which it was).
+NEAR_MISS_SHARE = 0.05
+
+
+def failure_reason(detail: dict, chosen: bool) -> str:
+    """Return why one case failed, from the judge's figures of the chosen grasp."""
+    if not chosen:
+        return 'no valid candidate'
+    if detail['free_contacts']:
+        near = detail['free_contacts'] <= NEAR_MISS_SHARE * detail['contacts']
+        return f'touches a free part ({"at most" if near else "over"} {NEAR_MISS_SHARE:.0%} of its contacts)'
+    return 'mostly off the hold parts' if detail['contacts'] else 'no contact'
+
+
 def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     """Write report.md with the tables, and renders of chosen grasps (task vs paper rule)."""
     table = summarize(rows)
@@ -156,9 +171,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     failures = {}
     for r in rows:
         if not r['success']['task']:
-            d = r['detail']['task']
-            reason = 'no valid candidate' if r['chosen']['task'] < 0 else 'touches a free part' \
-                if d['free_contacts'] else 'mostly off the hold parts' if d['contacts'] else 'no contact'
+            reason = failure_reason(r['detail']['task'], r['chosen']['task'] >= 0)
             failures[reason] = failures.get(reason, 0) + 1
     lines += ['', '## Why the task rule failed', '', '| reason | cases |', '|---|---:|']
     lines += [f'| {reason} | {n} |' for reason, n in sorted(failures.items(), key=lambda item: -item[1])]
