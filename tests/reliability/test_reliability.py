@@ -151,10 +151,12 @@ def test_a_plan_that_gave_up_on_physics_does_not_hold_up_the_next_plan(runner, p
     assert result['next_plan_s'] < 60.0, result       # behind the whole abandoned validation: minutes
 
 
-def test_a_selector_stopped_aborts_its_goals(runner, points):
-    result = reliability.selector_stopped(runner, points, signal.SIGTERM)
+@pytest.mark.parametrize('stage', ['sample', 'validate'])
+def test_a_selector_stopped_aborts_its_goals(runner, points, stage):
+    result = reliability.selector_stopped(runner, points, signal.SIGTERM, stage)
     print(result)
     assert result['status'] == 'ABORTED' and 'shutting down' in result['message'], result
+    assert f'waiting for /dexgrasp/{stage}' in result['message'], result
     assert result['seconds'] < FAULT_LIMIT_S, result
 
 

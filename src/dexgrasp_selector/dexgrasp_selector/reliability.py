@@ -646,22 +646,27 @@ def stopped_validation(runner: Runner, grasps, points: np.ndarray, how: str) -> 
         runner.node.destroy_publisher(publisher)
 
 
-def selector_stopped(runner: Runner, points: np.ndarray, sig: int) -> dict:
+def selector_stopped(runner: Runner, points: np.ndarray, sig: int, stage: str = 'validate') -> dict:
     """Stop the selector with ``sig`` while an action goal waits on physics; return what the client saw.
 
     SIGINT/SIGTERM: the goal's status and message and the seconds to them. SIGKILL (no answer possible):
-    the seconds until the client sees the action server gone. The selector is started again afterwards.
+    the seconds until the client sees the action server gone. ``stage`` 'sample': the signal comes while
+    the goal waits for the sampler instead. The selector is started again afterwards.
     """
     from dexgrasp_msgs.action import PlanFunctionalGrasp as PlanAction
     runner.set_selector_parameter('validation', 'all')
     # A killed selector cannot cancel its validation: physics stops it only at the timeout_s it was sent.
     runner.set_selector_parameter('validate_timeout_s', ORPHAN_TIMEOUT_S)
+    _wait_until_idle(runner, runner.graph.process('physics_node').pid, 120.0)   # then busy = our validation
     request = _plan_request(points, 'shadowhand', 512, seed=2)
     goal = runner.action.send_goal_async(PlanAction.Goal(cloud=request.cloud, affordance=request.affordance,
                                                          hand=request.hand, num_candidates=512, seed=2))
     runner.spin_until(goal.done, 30.0)
     result = goal.result().get_result_async()
-    _wait_for_validation(runner, result.done)
+    if stage == 'validate':
+        _wait_for_validation(runner, result.done)
+    else:
+        runner.spin_until(result.done, 0.5)           # 512 ShadowHand grasps take seconds to sample
     selector = runner.graph.process('selector_node')
     os.kill(selector.pid, sig)
     stopped = time.monotonic()

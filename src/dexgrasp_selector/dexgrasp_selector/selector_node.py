@@ -235,20 +235,22 @@ class SelectorNode(Node):
             with self._open_lock:
                 self._open_requests -= 1
 
-    def wait_for_answers(self, timeout_s: float) -> bool:
-        """Wait until every request's callback has returned, then for DDS to hand the answers over."""
+    def open_requests(self) -> int:
+        """How many service calls and action goals are being answered now."""
+        with self._open_lock:
+            return self._open_requests
+
+    def wait_for_answers(self, timeout_s: float, delivery_s: float = ANSWER_DELIVERY_S) -> bool:
+        """Wait until every request's callback has returned, then ``delivery_s`` for the answers to go out.
+
+        The executor must keep spinning meanwhile (run_node's before_stop does): rclpy sends an action's
+        result from a task it queues on the executor when the goal's callback returns.
+        """
         deadline = time.monotonic() + timeout_s
-        with self._open_lock:
-            had_open = self._open_requests > 0
-        while time.monotonic() < deadline:
-            with self._open_lock:
-                if self._open_requests == 0:
-                    break
+        while self.open_requests() and time.monotonic() < deadline:
             time.sleep(0.02)
-        if had_open:
-            time.sleep(ANSWER_DELIVERY_S)
-        with self._open_lock:
-            return self._open_requests == 0
+        time.sleep(delivery_s)
+        return self.open_requests() == 0
 
     def _on_plan_request(self, request, response):
         with self._answering():
@@ -330,8 +332,9 @@ class SelectorNode(Node):
 
 def _answer_open_plans(node: SelectorNode) -> None:
     """On SIGINT/SIGTERM: every running plan answers (service) or is aborted (action) before the node goes."""
+    answering = node.open_requests() > 0 or node.planner.in_flight() > 0
     node.planner.stop(f'{NODE_NAME} is shutting down; send the request again once it is back', wait_s=1.0)
-    node.wait_for_answers(1.0)
+    node.wait_for_answers(1.0, ANSWER_DELIVERY_S if answering else 0.0)
 
 
 def main(args=None):
