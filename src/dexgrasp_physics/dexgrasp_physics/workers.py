@@ -109,6 +109,7 @@ class SimulationPool:
         """Start nothing yet: the processes start on the first call that needs more than one."""
         self.workers = max(1, int(workers or os.cpu_count() or 1))
         self._executor = None
+        self._starting = []       # the start-up calls of start(), awaited (briefly) by close()
 
     def run(self, hand, joint_names, pieces, params, configs, targets, record=False) -> list:
         """Simulate all grasps; outcomes in input order (``submit(...).result()``)."""
@@ -133,7 +134,7 @@ class SimulationPool:
         Each imports MuJoCo (about half a second; seconds on a busy machine) while the node starts serving.
         """
         if self.workers > 1 and self._executor is None:
-            self._submit([(_started,)] * self.workers)
+            self._starting = self._submit([(_started,)] * self.workers)
 
     def _submit(self, calls: list) -> list:
         """Submit ``(function, *arguments)`` calls to the workers (started on first use); return futures."""
@@ -157,9 +158,13 @@ class SimulationPool:
         """
         if self._executor is None:
             return
+        deadline = time.monotonic() + grace_s
+        # A worker that reports its start while the pool's pipes close prints a BrokenPipeError traceback into
+        # the node's log (Ctrl-C right after "serving"): let those reports land first, within the grace.
+        futures.wait(self._starting, timeout=grace_s)
+        self._starting = []
         processes = list((getattr(self._executor, '_processes', None) or {}).values())
         self._executor.shutdown(wait=False, cancel_futures=True)
-        deadline = time.monotonic() + grace_s
         for process in processes:
             process.join(max(0.0, deadline - time.monotonic()))
             if process.is_alive():
