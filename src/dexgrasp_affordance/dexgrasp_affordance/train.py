@@ -156,9 +156,8 @@ def text_cache_for_checkpoint(encoder: TextEncoder) -> dict:
 
 def _datasets(config: TrainConfig, run: Path) -> tuple:
     cache = run / 'dataset.npz'
-    if cache.is_file() and (CloudSet.load(cache).normals is not None) == config.model.normals:
-        train = CloudSet.load(cache)
-    else:
+    train = CloudSet.load(cache) if cache.is_file() else None
+    if train is None or (train.normals is not None) != config.model.normals:
         started = time.time()
         train = training_set(config.data, config.model.num_points, normals=config.model.normals)
         train.save(cache)

@@ -82,19 +82,18 @@ def make_view(dense_points, dense_labels, count: int, partial: bool, rng: np.ran
     points, labels, camera = dense_points, dense_labels, None
     if partial:
         points, labels, camera = partial_view_from(points, labels, rng)
-    if not normals:
+    estimated = None
+    if normals:
+        from dexgrasp_hands.objects import estimate_normals
+        points, labels = resample(points, labels, NORMAL_CLOUD_FACTOR * count, rng)
+        estimated = estimate_normals(points, viewpoint=camera)
+        keep = rng.choice(len(points), count, replace=False)
+        points, labels, estimated = points[keep], labels[keep], estimated[keep]
+    else:
         points, labels = resample(points, labels, count, rng)
-        if rotate:
-            points = points @ random_rotation(rng).T
-        points, _, _ = normalize_cloud(points)
-        return points, labels
-    from dexgrasp_hands.objects import estimate_normals
-    points, labels = resample(points, labels, NORMAL_CLOUD_FACTOR * count, rng)
-    unit_normals = estimate_normals(points, viewpoint=camera)
-    keep = rng.choice(len(points), count, replace=False)
-    points, labels, unit_normals = points[keep], labels[keep], unit_normals[keep]
     if rotate:
         rotation = random_rotation(rng)
-        points, unit_normals = points @ rotation.T, unit_normals @ rotation.T
+        points = points @ rotation.T
+        estimated = None if estimated is None else estimated @ rotation.T
     points, _, _ = normalize_cloud(points)
-    return points, labels, unit_normals.astype(np.float32)
+    return (points, labels) if estimated is None else (points, labels, estimated.astype(np.float32))
