@@ -51,7 +51,7 @@ def test_the_table_adds_the_mean_over_the_papers_four_hands_when_robotiq_is_in_i
     assert evaluation.mean.success_pct.value == 40.0
     assert paper_hands_mean(evaluation).success_pct.value == 50.0
     header, _, row, paper = markdown_table([evaluation]).split('\n')
-    assert header.endswith("| Mean Succ. % | Div. rad | Col. mm "
-                           "| Mean of the paper's 4 hands Succ. % | Div. rad | Col. mm |")
-    assert row.split(' | ')[-6].startswith('40.00') and row.split(' | ')[-3].startswith('50.00')
-    assert paper.endswith('| – | – | – | 44.73 | 0.214 | 15.41 |')
+    assert header.endswith("| Mean Succ. % | Clean % | Div. rad | Col. mm "
+                           "| Mean of the paper's 4 hands Succ. % | Clean % | Div. rad | Col. mm |")
+    assert row.split(' | ')[-8].startswith('40.00') and row.split(' | ')[-4].startswith('50.00')
+    assert paper.endswith('| – | – | – | – | 44.73 | – | 0.214 | 15.41 |')

@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 
+from dexgrasp_sampler.guidance import DEFAULT_GUIDANCE
 from ros_handshake import handshake
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -178,12 +179,24 @@ def test_invalid_parameters_are_refused_with_a_reason(node_client, tiny_data):
     refused = [({'hand': 'no_such_hand'}, 'no_such_hand'), ({'hand': 'allegro'}, 'trained on'),
                ({'steps': 0}, 'steps'), ({'steps': -4}, 'steps'), ({'steps': 10 ** 6}, 'steps'),
                ({'num_grasps': 0}, 'num_grasps'), ({'sampler': 'euler'}, 'sampler'),
-               ({'cloud_size': 5}, 'cloud_size')]
+               ({'cloud_size': 5}, 'cloud_size'), ({'guidance': 'push'}, 'guidance mode'),
+               ({'guidance_scale': 0.0}, 'scale'), ({'guidance_steps': 0}, 'last_steps')]
     for values, words in refused:
         (result,) = _set_parameters(node, **values)
         assert not result.successful, values
         assert words in result.reason, (values, result.reason)
     assert _get_parameters(node, 'hand', 'steps', 'num_grasps', 'sampler') == ['barrett', 4, 16, 'ddim']
+    # guiding DDIM steps needs the DDIM sampler, whichever of the two is set first
+    (result,) = _set_parameters(node, guidance='guided')
+    assert result.successful
+    (result,) = _set_parameters(node, sampler='ddpm')
+    assert not result.successful and "needs sampler 'ddim'" in result.reason
+    assert _call(node, client, _cloud(tiny_data.object_clouds[0]), hand='barrett', num_grasps=2).success
+    assert all(r.successful for r in _set_parameters(node, guidance='none', sampler='ddpm'))
+    (result,) = _set_parameters(node, guidance='guided+refine')
+    assert not result.successful and "needs sampler 'ddim'" in result.reason
+    assert all(r.successful for r in _set_parameters(node, sampler='ddim'))
+    assert all(r.successful for r in _set_parameters(node, guidance=DEFAULT_GUIDANCE.mode))
     (result,) = _set_parameters(node, checkpoint='/elsewhere.pt')          # read-only after start
     assert not result.successful
     assert _call(node, client, _cloud(tiny_data.object_clouds[0]), hand='barrett', num_grasps=2).success

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--ddpm-repeats', type=int, default=1, help='timed calls per DDPM row')
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--object', default='contactdb+apple')
+    parser.add_argument('--guidance', nargs='*', default=['none'],
+                        help='collision guidance modes to time with the DDIM run (guidance.GUIDANCE_MODES, '
+                             'their default settings), e.g. none guided+refine')
     parser.add_argument('--out', type=Path, default=Path('out/sampler/benchmark.csv'))
     return parser
 
@@ -86,14 +89,17 @@ def _parse_run(run: str, checkpoint_steps: int):
     raise SystemExit(f'unknown run {run!r}: expected ddim or ddpm<T>')
 
 
-def _time_call(sampler, points, hand: str, args, kind: str, repeats: int) -> dict:
+def _time_call(sampler, points, hand: str, args, kind: str, repeats: int, guidance=None) -> dict:
     """Best and median wall time and the peak memory of ``repeats`` sampling calls."""
     walls, peaks, growths = [], [], []
     for _ in range(max(1, repeats)):
         reset = _reset_peak()
         before = _status_mib('VmRSS') or 0.0
         started = time.perf_counter()
-        sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0)
+        if guidance is None:
+            sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0)
+        else:
+            sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0, guidance=guidance)
         walls.append(time.perf_counter() - started)
         peaks.append(_peak_mib(reset))
         growths.append(peaks[-1] - before)
@@ -104,6 +110,10 @@ def _time_call(sampler, points, hand: str, args, kind: str, repeats: int) -> dic
 def main(argv=None) -> int:
     """Time every (hand, sampler) pair after a warm-up; print a table and write a CSV."""
     args = build_parser().parse_args(argv)
+    from .guidance import GuidanceConfig, GUIDANCE_MODES
+    unknown = [mode for mode in args.guidance if mode not in GUIDANCE_MODES]
+    if unknown:
+        raise SystemExit(f'unknown guidance {unknown}: expected some of {list(GUIDANCE_MODES)}')
     torch.set_num_threads(args.threads)
     from dexgrasp_hands.objects import load_object, sample_object_cloud
     from .hand_cloud import hand_model
@@ -117,7 +127,7 @@ def main(argv=None) -> int:
     trained_steps = sampler.config.diffusion.n_steps
     rows = ['hand,sampler,T,weights,network_evaluations,num_grasps,wall_s,median_wall_s,grasps_per_s,'
             'peak_rss_mib,rss_growth_mib']
-    print(f'{"hand":16s} {"sampler":8s} {"T":>5s} {"evals":>5s} {"wall s":>8s} {"grasps/s":>9s} '
+    print(f'{"hand":16s} {"sampler":20s} {"T":>5s} {"evals":>5s} {"wall s":>8s} {"grasps/s":>9s} '
           f'{"peak RSS MiB":>12s} {"growth MiB":>10s}  weights')
     misses = []
     for run in args.runs:
@@ -126,15 +136,20 @@ def main(argv=None) -> int:
         weights = 'checkpoint' if runner is sampler else 'timing-only (untrained)'
         evals = len(runner.policy.scheduler.ddim_timesteps(args.ddim_steps)) if kind == 'ddim' else T
         label = f'ddim{args.ddim_steps}' if kind == 'ddim' else 'ddpm'
-        for hand in hands:
+        modes = [None] if kind != 'ddim' or args.guidance == ['none'] else args.guidance
+        for mode, hand in [(mode, hand) for mode in modes for hand in hands]:
+            guidance = None if mode is None else GuidanceConfig(mode=mode)
+            if guidance is not None:
+                label = f'ddim{args.ddim_steps}' + ('' if mode == 'none' else f'+{mode}')
+                runner.sample(points, hand, 4, 'ddim', 2, seed=0, guidance=guidance)     # warm-up
             result = _time_call(runner, points, hand, args, kind, args.repeats if kind == 'ddim' else
-                                args.ddpm_repeats)
+                                args.ddpm_repeats, guidance)
             rate = args.num_grasps / result['wall']
             if kind == 'ddim' and rate < TARGET_GRASPS_PER_S:
                 misses.append(hand)
             rows.append(f'{hand},{label},{T},{weights},{evals},{args.num_grasps},{result["wall"]:.3f},'
                         f'{result["median"]:.3f},{rate:.1f},{result["peak"]:.0f},{result["growth"]:.0f}')
-            print(f'{hand:16s} {label:8s} {T:5d} {evals:5d} {result["wall"]:8.3f} {rate:9.1f} '
+            print(f'{hand:16s} {label:20s} {T:5d} {evals:5d} {result["wall"]:8.3f} {rate:9.1f} '
                   f'{result["peak"]:12.0f} {result["growth"]:10.0f}  {weights}', flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text('\n'.join(rows) + '\n')

@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 
+from .guidance import add_guidance_arguments, DEFAULT_GUIDANCE, guidance_from_arguments, GuidanceConfigError
 from .policy import SAMPLER_KINDS
 
 
@@ -67,12 +68,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--out', type=Path, default=Path('out/sampler/grasps.npz'))
     parser.add_argument('--gallery', action=argparse.BooleanOptionalAction, default=True,
                         help='write <out>.png (default on)')
+    add_guidance_arguments(parser, DEFAULT_GUIDANCE)
     return parser
 
 
 def main(argv=None) -> int:
     """Sample and write the grasps."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        guidance = guidance_from_arguments(args, DEFAULT_GUIDANCE)
+    except GuidanceConfigError as error:
+        parser.error(str(error))
     import torch
     torch.set_num_threads(max(1, torch.get_num_threads()))
     from .sampler import GraspSampler, SampleRequestError
@@ -91,7 +98,7 @@ def main(argv=None) -> int:
     sampler = GraspSampler(args.checkpoint, args.device)
     try:
         result = sampler.sample(points, args.hand, args.num_grasps, args.sampler, args.steps, args.seed,
-                                object_name=args.object or '', frame_id='object')
+                                object_name=args.object or '', frame_id='object', guidance=guidance)
     except SampleRequestError as error:
         print(error, file=sys.stderr)
         return 2

@@ -7,6 +7,8 @@ as the mean over hands:
 * success rate: share of raw samples that pass the physics test, %;
 * diversity: standard deviation of the joint angles over the successful grasps (mean over joints), rad;
 * collision depth: maximum penetration of hand into object per successful grasp, averaged, mm;
+* clean success (issue 30): share of raw samples that pass the physics test **and** penetrate at most
+  ``CLEAN_PENETRATION_M`` (5 mm), %;
 
 with bootstrap 95 % intervals (grasps resampled within each object), fixed seeds. Writes JSON, a Markdown
 table laid out like the paper's Table 1, and bar plots (PNG). The paper leaves Robotiq-3F out of its mean;
@@ -25,6 +27,7 @@ from dexgrasp_hands.objects import multidex_split
 PAPER_FULLSET = {'success_pct': 44.73, 'diversity_rad': 0.214, 'collision_mm': 15.41}
 # The hands the paper's means are over (its Robotiq-3F model collided with itself in Isaac Gym).
 PAPER_HANDS = ('ezgripper', 'barrett', 'allegro', 'shadowhand')
+CLEAN_PENETRATION_M = 0.005     # a clean success: valid and no deeper into the object than this
 
 
 @dataclass
@@ -49,13 +52,15 @@ class Metric:
 
 @dataclass
 class HandMetrics:
-    """The three metrics of one hand (or of the mean over hands)."""
+    """The metrics of one hand (or of the mean over hands); clean success is None in older reports."""
 
     success_pct: Metric
     diversity_rad: Metric
     collision_mm: Metric
+    clean_success_pct: Metric | None = None
     samples: int = 0
     successes: int = 0
+    clean_successes: int = 0
 
 
 @dataclass
@@ -68,14 +73,27 @@ class EvaluationReport:
     settings: dict = field(default_factory=dict)
 
 
+def clean_successes(valid: np.ndarray, penetration_m: np.ndarray,
+                    limit_m: float = CLEAN_PENETRATION_M) -> np.ndarray:
+    """(N,) bool: the grasps that are valid and penetrate the object by at most ``limit_m``."""
+    valid = np.asarray(valid, dtype=bool)
+    penetration_m = np.asarray(penetration_m, dtype=float)
+    if valid.shape != penetration_m.shape:
+        raise ValueError(f'valid has shape {valid.shape} and penetration_m {penetration_m.shape}; '
+                         'expected one of each per grasp')
+    return valid & (penetration_m <= limit_m)
+
+
 def _metrics(results: list) -> tuple:
     valid = np.concatenate([r.valid for r in results])
+    clean = np.concatenate([clean_successes(r.valid, r.penetration_m) for r in results])
     thetas = np.concatenate([r.theta[r.valid] for r in results]) if valid.any() else np.zeros((0, 1))
     depth = np.concatenate([r.penetration_m[r.valid] for r in results]) if valid.any() else np.zeros(0)
     success = 100.0 * valid.mean() if len(valid) else float('nan')
     diversity = float(thetas.std(axis=0).mean()) if len(thetas) > 1 else float('nan')
     collision = 1000.0 * float(depth.mean()) if len(depth) else float('nan')
-    return success, diversity, collision
+    clean_success = 100.0 * clean.mean() if len(clean) else float('nan')
+    return success, diversity, collision, clean_success
 
 
 def _resample(results: list, rng: np.random.Generator) -> list:
@@ -93,24 +111,33 @@ def hand_metrics(results: list, bootstrap: int = 1000, seed: int = 0) -> HandMet
     rng = np.random.default_rng(seed)
     draws = np.array([_metrics(_resample(results, rng)) for _ in range(bootstrap)])
     metrics = []
-    for k in range(3):
+    for k in range(4):
         column = draws[:, k][np.isfinite(draws[:, k])]
         low, high = (np.percentile(column, [2.5, 97.5]) if len(column) else (np.nan, np.nan))
         metrics.append(Metric(float(point[k]), float(low), float(high)))
     valid = np.concatenate([r.valid for r in results])
-    return HandMetrics(*metrics, samples=int(len(valid)), successes=int(valid.sum()))
+    clean = np.concatenate([clean_successes(r.valid, r.penetration_m) for r in results])
+    return HandMetrics(*metrics, samples=int(len(valid)), successes=int(valid.sum()),
+                       clean_successes=int(clean.sum()))
 
 
 def mean_metrics(per_hand: dict) -> HandMetrics:
-    """Mean over hands of each metric (and of its interval ends, a conservative summary)."""
-    fields = ('success_pct', 'diversity_rad', 'collision_mm')
+    """Mean over hands of each metric (and of its interval ends, a conservative summary).
+
+    Clean success is averaged when every hand has it (reports made before it existed have None).
+    """
+    fields = ('success_pct', 'diversity_rad', 'collision_mm', 'clean_success_pct')
     averaged = []
     for name in fields:
         values = [getattr(m, name) for m in per_hand.values()]
+        if any(v is None for v in values):
+            averaged.append(None)
+            continue
         averaged.append(Metric(*(float(np.nanmean([getattr(v, part) for v in values]))
                                  for part in ('value', 'low', 'high'))))
     return HandMetrics(*averaged, samples=sum(m.samples for m in per_hand.values()),
-                       successes=sum(m.successes for m in per_hand.values()))
+                       successes=sum(m.successes for m in per_hand.values()),
+                       clean_successes=sum(m.clean_successes for m in per_hand.values()))
 
 
 def paper_hands_mean(evaluation: 'EvaluationReport') -> HandMetrics | None:
@@ -149,42 +176,50 @@ def report(model: str, results: list, settings: dict, bootstrap: int = 1000) -> 
 
 
 def _cells(metrics: HandMetrics) -> list:
-    success = metrics.success_pct
+    success, clean = metrics.success_pct, metrics.clean_success_pct
     return [f'{success.value:.2f} [{success.low:.1f}, {success.high:.1f}]',
+            f'{clean.value:.2f} [{clean.low:.1f}, {clean.high:.1f}]' if clean is not None else '–',
             f'{metrics.diversity_rad.value:.3f}', f'{metrics.collision_mm.value:.2f}']
 
 
 def markdown_table(reports: list) -> str:
-    """Rows like the paper's Table 1: per hand Succ. / Div. / Col., the mean, and the paper's 4-hand mean."""
+    """Rows like the paper's Table 1: per hand Succ. / Clean / Div. / Col., the mean, the paper's 4-hand mean.
+
+    Clean is the clean success (valid and at most 5 mm deep); '–' in rows from reports made before it.
+    """
     hands = list(dict.fromkeys(h for r in reports for h in r.per_hand))
     four_hand = all(paper_hands_mean(r) is not None for r in reports)
     groups = [f'{hand_spec(h).display_name} Succ. %' for h in hands] + ['Mean Succ. %']
     groups += ['Mean of the paper\'s 4 hands Succ. %'] if four_hand else []
-    header = '| model | ' + ' | '.join(f'{group} | Div. rad | Col. mm' for group in groups) + ' |'
-    rows = [header, '|---' * (1 + 3 * len(groups)) + '|']
+    header = '| model | ' + ' | '.join(f'{group} | Clean % | Div. rad | Col. mm' for group in groups) + ' |'
+    rows = [header, '|---' * (1 + 4 * len(groups)) + '|']
     for r in reports:
         cells = [cell for h in hands for cell in _cells(r.per_hand[h])] + _cells(r.mean)
         cells += _cells(paper_hands_mean(r)) if four_hand else []
         rows.append(f'| {r.model} | ' + ' | '.join(cells) + ' |')
-    paper = [str(PAPER_FULLSET[key]) for key in ('success_pct', 'diversity_rad', 'collision_mm')]
-    blanks = ['–'] * 3 * (len(hands) + (1 if four_hand else 0))
+    paper = [str(PAPER_FULLSET['success_pct']), '–', str(PAPER_FULLSET['diversity_rad']),
+             str(PAPER_FULLSET['collision_mm'])]
+    blanks = ['–'] * 4 * (len(hands) + (1 if four_hand else 0))
     rows.append('| paper fullset (Isaac Gym, MultiDex, no Robotiq-3F) | ' + ' | '.join(blanks + paper) + ' |')
     return '\n'.join(rows)
 
 
 def bar_plot(reports: list, path: Path) -> None:
-    """Three bar charts (success, diversity, collision) per hand and model, with the intervals."""
+    """Bar charts (success, clean success, diversity, collision) per hand and model, with the intervals."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     hands = list(dict.fromkeys(h for r in reports for h in r.per_hand)) + ['mean']
-    figure, axes = plt.subplots(1, 3, figsize=(15, 4))
+    figure, axes = plt.subplots(1, 4, figsize=(20, 4))
     width = 0.8 / max(1, len(reports))
     for axis, (name, label) in zip(axes, (('success_pct', 'success rate (%)'),
+                                          ('clean_success_pct', 'clean success: valid, <= 5 mm (%)'),
                                           ('diversity_rad', 'diversity (rad)'),
                                           ('collision_mm', 'collision depth (mm)'))):
         for i, r in enumerate(reports):
             metrics = [r.per_hand.get(h, r.mean) if h != 'mean' else r.mean for h in hands]
+            if any(getattr(m, name) is None for m in metrics):
+                continue
             values = np.array([getattr(m, name).value for m in metrics])
             errors = np.array([[getattr(m, name).value - getattr(m, name).low,
                                 getattr(m, name).high - getattr(m, name).value] for m in metrics]).T
@@ -221,15 +256,21 @@ def _samplers_by_hand(checkpoints: list) -> dict:
     return by_hand
 
 
-def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: int):
+def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: int, guidance=None,
+                     timings: list | None = None):
     from dexgrasp_hands.objects import load_object, sample_object_cloud
+    from .guidance import UNGUIDED
     clouds = {}
 
     def sample(hand, object_name, n, seed):
         if object_name not in clouds:
             mesh = load_object(object_name).mesh
             clouds[object_name] = sample_object_cloud(mesh, points_per_object, 0).points
-        return by_hand[hand].sample(clouds[object_name], hand, n, kind, steps, seed, object_name).grasps
+        result = by_hand[hand].sample(clouds[object_name], hand, n, kind, steps, seed, object_name,
+                                      guidance=guidance or UNGUIDED)
+        if timings is not None:
+            timings.append(result.elapsed_s)
+        return result.grasps
     return sample
 
 
@@ -251,9 +292,18 @@ def main(argv=None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--bootstrap', type=int, default=1000)
     parser.add_argument('--out', type=Path, default=Path('out/evaluation'))
+    from .guidance import add_guidance_arguments, guidance_from_arguments, GuidanceConfigError, UNGUIDED
+    add_guidance_arguments(parser, UNGUIDED)    # unguided unless asked: the paper's rows keep their meaning
     args = parser.parse_args(argv)
+    try:
+        guidance = guidance_from_arguments(args)
+    except GuidanceConfigError as error:
+        parser.error(str(error))
+    if guidance.guides_steps and args.sampler != 'ddim':
+        parser.error(f'--guidance {guidance.mode} guides DDIM steps; use --sampler ddim')
     by_hand = _samplers_by_hand(args.checkpoint)
-    sample = _sample_function(by_hand, args.sampler, args.steps, 2048)
+    timings = []
+    sample = _sample_function(by_hand, args.sampler, args.steps, 2048, guidance, timings)
     hands = [hand_spec(h).name for h in args.hands if hand_spec(h).name in by_hand]
     objects = args.objects or multidex_split()['test']
     bar = tqdm(total=len(hands) * len(objects), unit='pair')
@@ -275,6 +325,8 @@ def main(argv=None) -> int:
                 'n_per_object': args.n, 'objects': objects, 'seed': args.seed,
                 'protocol': 'paper (0.5 m/s^2, 2 cm, refinement on), MuJoCo',
                 'wall_s': round(time.perf_counter() - started, 1),
+                'guidance': guidance.as_dict(), 'sampling_s': round(sum(timings), 2),
+                'clean_penetration_mm': 1000 * CLEAN_PENETRATION_M,
                 'data': {hand: s.data_info for hand, s in used.items()}}
     name = args.name or '+'.join(sorted({s.checkpoint.stem for s in used.values()}))
     evaluation = report(name, results, settings, args.bootstrap)

@@ -11,6 +11,7 @@ from torch import nn
 from dexgrasp_hands.hand_specs import hand_spec
 
 from .config import SamplerConfig
+from .guidance import PenetrationGuidance, UNGUIDED
 from .hand_cloud import HandCloudBank
 from .model.denoiser import MultiHandDenoiser
 from .model.normalizer import PoseNormalizer
@@ -80,15 +81,17 @@ class MultiHandDiffuser(nn.Module):
         eps = self.network(x_t, timesteps, mask, hand_class, condition, hand_points)
         return (mask * (eps - noise).abs()).sum() / mask.sum()
 
-    @torch.inference_mode()
+    @torch.no_grad()     # not inference_mode: collision guidance differentiates the FK inside
     def predict(self, obs: dict) -> dict:
         """Sample grasps for one object cloud and one hand.
 
         obs: ``object_points`` (N, 3) centred, FPS order, metres; ``hand`` (name); ``num_grasps``;
         optional ``sampler`` ('ddim' | 'ddpm', default 'ddim'), ``steps`` (DDIM steps, default 10),
         ``generator`` (torch.Generator on the CPU, for determinism), ``rotation`` (n, 3, 3) to use
-        instead of random ones. Returns ``rotation`` (n, 3, 3), ``translation`` (n, 3), ``theta`` (n, dof)
-        in the object frame, ``h_canonical`` (n, 27) and ``hand``.
+        instead of random ones; ``guidance`` (a ``guidance.GuidanceConfig``, default unguided) with
+        ``object_normals`` (N, 3), outward unit normals of ``object_points`` (needed when guided). Returns
+        ``rotation`` (n, 3, 3), ``translation`` (n, 3), ``theta`` (n, dof) in the object frame,
+        ``h_canonical`` (n, 27) and ``hand``.
         """
         spec = hand_spec(obs['hand'])
         kind = obs.get('sampler', 'ddim')
@@ -108,6 +111,7 @@ class MultiHandDiffuser(nn.Module):
         neighbours = self.network.object_encoder.neighbours(object_points.unsqueeze(0))
         rotated = rotate_into_grasp_frame(object_points, rotation)
         condition = self.network.object_condition(rotated, neighbours)
+        guidance = self._guidance(obs, spec, rotation, object_points)
         x = torch.randn((n, mask.shape[1]), generator=generator).to(device) * mask
         if kind == 'ddpm':
             for t in range(self.scheduler.n_steps - 1, -1, -1):
@@ -115,14 +119,38 @@ class MultiHandDiffuser(nn.Module):
                 x = self.scheduler.ddpm_step(eps, t, x, generator) * mask
         else:
             timesteps = self.scheduler.ddim_timesteps(int(obs.get('steps', 10)))
-            for t, t_previous in zip(timesteps, timesteps[1:] + [-1]):
+            guided_from = len(timesteps) - guidance.config.last_steps if guidance else len(timesteps)
+            for k, (t, t_previous) in enumerate(zip(timesteps, timesteps[1:] + [-1])):
                 eps = self._eps(x, t, mask, hand_class, condition)
-                x = self.scheduler.ddim_step(eps, t, t_previous, x) * mask
+                if guidance is not None and guidance.config.guides_steps and k >= guided_from:
+                    x0 = self.scheduler.predict_x0(x_t=x, eps=eps, t=t)
+                    h0 = self.normalizer.clamp(self.normalizer.denormalize(x0, hand_class), hand_class)
+                    h0 = guidance.step(h0, guidance.config.scale)
+                    x0 = self.normalizer.normalize(h0, hand_class)
+                    x = self.scheduler.ddim_step_from_x0(x0, t, t_previous, x) * mask
+                else:
+                    x = self.scheduler.ddim_step(eps, t, t_previous, x) * mask
         h = self.normalizer.clamp(self.normalizer.denormalize(x, hand_class), hand_class)
+        if guidance is not None and guidance.config.refines:
+            h = self.normalizer.clamp(guidance.refine(h), hand_class)
         dof = int(mask[0].sum().item()) - 3
         translation = torch.einsum('bij,bj->bi', rotation, h[:, :3])
         return {'hand': spec.name, 'rotation': rotation, 'translation': translation, 'theta': h[:, 3:3 + dof],
                 'h_canonical': h}
+
+    def _guidance(self, obs: dict, spec, rotation, object_points) -> PenetrationGuidance | None:
+        config = obs.get('guidance') or UNGUIDED
+        if not config.active:
+            return None
+        normals = obs.get('object_normals')
+        if normals is None:
+            raise ValueError(f'guidance {config.mode!r} needs object_normals (N, 3) with the object points')
+        normals = torch.as_tensor(normals, dtype=torch.float32, device=object_points.device)
+        if normals.shape != object_points.shape:
+            raise ValueError(f'object_normals has shape {tuple(normals.shape)}; expected '
+                             f'{tuple(object_points.shape)}, one per object point')
+        return PenetrationGuidance(self.hand_clouds.model(spec.class_id), object_points, normals, config,
+                                   rotation)
 
     def _eps(self, x, t: int, mask, hand_class, condition):
         timesteps = torch.full((len(x),), t, dtype=torch.long, device=x.device)

@@ -2,7 +2,10 @@
 
 The input cloud (any size, any frame) is downsampled by farthest-point sampling to the model's cloud
 size and centred on its bounding-box centre (the training objects' frame convention); the grasps are
-sampled there and moved back by the same offset, so they come out in the input frame.
+sampled there and moved back by the same offset, so they come out in the input frame. With collision
+guidance (``guidance.py``) the normals of that downsampled cloud are estimated
+(``dexgrasp_hands.objects.estimate_normals``) and the grasps are pushed out of it in and after the last
+DDIM steps.
 """
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +18,7 @@ from dexgrasp_hands.assets import package_file
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import hand_spec
 
+from .guidance import GuidanceConfig, UNGUIDED
 from .hand_cloud import hand_model
 from .model.pointnet import fps_order
 from .policy import SAMPLER_KINDS
@@ -95,15 +99,25 @@ class GraspSampler:
 
     def sample(self, points: np.ndarray, hand: str, num_grasps: int, sampler: str = 'ddim', steps: int = 10,
                seed: int | None = None, object_name: str = '', frame_id: str = '',
-               cloud_size: int | None = None) -> SampleResult:
-        """Sample ``num_grasps`` grasps for a cloud (N, 3) in any frame; grasps come back in that frame."""
+               cloud_size: int | None = None, guidance: GuidanceConfig = UNGUIDED) -> SampleResult:
+        """Sample ``num_grasps`` grasps for a cloud (N, 3) in any frame; grasps come back in that frame.
+
+        ``guidance``: collision guidance (``guidance.GuidanceConfig``; default none, the plain sampler).
+        """
         started = time.perf_counter()
         name = self.check_request(hand, num_grasps, sampler, steps)
+        if guidance.guides_steps and sampler != 'ddim':
+            raise SampleRequestError(f'guidance {guidance.mode!r} guides DDIM steps; sampler is {sampler!r} '
+                                     "(use guidance 'refine' or 'none' with ddpm)")
         cloud, centre = prepare_cloud(points, cloud_size or self.config.model.object_points)
         generator = torch.Generator()
         generator.manual_seed(torch_seed(seed) if seed is not None and seed >= 0 else torch.seed() % 2 ** 32)
-        out = self.policy.predict({'object_points': cloud, 'hand': name, 'num_grasps': int(num_grasps),
-                                   'sampler': sampler, 'steps': int(steps), 'generator': generator})
+        obs = {'object_points': cloud, 'hand': name, 'num_grasps': int(num_grasps), 'sampler': sampler,
+               'steps': int(steps), 'generator': generator, 'guidance': guidance}
+        if guidance.active:
+            from dexgrasp_hands.objects import estimate_normals
+            obs['object_normals'] = estimate_normals(cloud)
+        out = self.policy.predict(obs)
         rotation = out['rotation'].double().cpu().numpy()
         translation = out['translation'].double().cpu().numpy() + centre
         theta = out['theta'].double().cpu()

@@ -25,6 +25,7 @@ from dexgrasp_msgs.srv import SampleGrasps
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
+from .guidance import DEFAULT_GUIDANCE, GUIDANCE_MODES, GuidanceConfig, GuidanceConfigError
 from .policy import SAMPLER_KINDS
 from .sampler import default_checkpoint, GraspSampler, MAX_GRASPS, SampleRequestError
 
@@ -61,6 +62,16 @@ class SamplerNode(Node):
         self.declare_parameter('cloud_size', 0,
                                _descriptor('points kept (FPS) from the input cloud, 64..8192; '
                                            "0: the checkpoint's training size", P.PARAMETER_INTEGER))
+        self.declare_parameter('guidance', DEFAULT_GUIDANCE.mode,
+                               _descriptor(f'collision guidance, one of {list(GUIDANCE_MODES)} (none: the '
+                                           'unguided sampler; guided modes need sampler ddim)',
+                                           P.PARAMETER_STRING))
+        self.declare_parameter('guidance_steps', DEFAULT_GUIDANCE.last_steps,
+                               _descriptor('guided modes: the last K DDIM steps are guided, K >= 1',
+                                           P.PARAMETER_INTEGER))
+        self.declare_parameter('guidance_scale', DEFAULT_GUIDANCE.scale,
+                               _descriptor('guided modes: fraction of the penetration step per guided DDIM '
+                                           'step, (0, 2]', P.PARAMETER_DOUBLE))
         self.declare_parameter('cloud_topic', CLOUD_TOPIC,
                                _descriptor('object cloud input of topic mode (SensorDataQoS); relative names '
                                            'resolve in the node namespace; read at start',
@@ -86,7 +97,27 @@ class SamplerNode(Node):
                                f'{self.publisher.topic_name} (outcomes on {self._status.topic_name}); '
                                f'checkpoint {self.sampler.checkpoint} (hands {self.sampler.hands})')
 
+    def _guidance(self, changes: dict | None = None) -> GuidanceConfig:
+        """Return the GuidanceConfig of the guidance parameters, with ``changes`` (name -> value) applied."""
+        names = ('guidance', 'guidance_steps', 'guidance_scale')
+        values = {name: self.get_parameter(name).value for name in names}
+        values.update(changes or {})
+        return GuidanceConfig(**{**DEFAULT_GUIDANCE.as_dict(), 'mode': values['guidance'],
+                                 'last_steps': values['guidance_steps'], 'scale': values['guidance_scale']})
+
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        watched = ('guidance', 'guidance_steps', 'guidance_scale', 'sampler')
+        changes = {p.name: p.value for p in parameters if p.name in watched}
+        if changes:
+            try:
+                guidance = self._guidance({k: v for k, v in changes.items() if k != 'sampler'})
+            except GuidanceConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            sampler = changes.get('sampler', self.get_parameter('sampler').value)
+            if guidance.guides_steps and sampler != 'ddim':
+                return SetParametersResult(successful=False, reason=(
+                    f"guidance {guidance.mode!r} guides DDIM steps; it needs sampler 'ddim', not "
+                    f"{sampler!r} (use guidance 'refine' or 'none')"))
         for parameter in parameters:
             value = parameter.value
             reason = None
@@ -111,7 +142,8 @@ class SamplerNode(Node):
         points = cloud_to_xyz(cloud, CloudCheck())      # the limits every node shares (dexgrasp_hands)
         result = self.sampler.sample(points, hand, num_grasps, self.get_parameter('sampler').value,
                                      self.get_parameter('steps').value, seed, frame_id=cloud.header.frame_id,
-                                     cloud_size=self.get_parameter('cloud_size').value or None)
+                                     cloud_size=self.get_parameter('cloud_size').value or None,
+                                     guidance=self._guidance())
         class_id = hand_spec(result.grasps.hand).class_id
         model = self.sampler.policy.hand_clouds.model(class_id)
         return grasp_set_to_msg(result.grasps, model.joint_names, cloud.header, request_id,

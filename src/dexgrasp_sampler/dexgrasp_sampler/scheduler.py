@@ -62,9 +62,16 @@ class NoiseScheduler:
         n = max(1, min(int(n_sampling_steps), self.n_steps))
         return sorted({int(round(v)) for v in torch.linspace(0, self.n_steps - 1, n).tolist()}, reverse=True)
 
+    def predict_x0(self, x_t: torch.Tensor, eps: torch.Tensor, t: int) -> torch.Tensor:
+        """Return the clean-sample estimate x0_hat of x_t and the predicted noise (clipped like the steps)."""
+        return self._x0(x_t, eps, t)
+
     def ddim_step(self, eps: torch.Tensor, t: int, t_previous: int, x_t: torch.Tensor) -> torch.Tensor:
         """Deterministic DDIM step (eta = 0) from t to t_previous (-1: the final x0)."""
-        x0 = self._x0(x_t, eps, t)
+        return self.ddim_step_from_x0(self._x0(x_t, eps, t), t, t_previous, x_t)
+
+    def ddim_step_from_x0(self, x0: torch.Tensor, t: int, t_previous: int, x_t: torch.Tensor) -> torch.Tensor:
+        """DDIM step from t to t_previous given the clean-sample estimate x0 (guidance edits it first)."""
         if t_previous < 0:
             return x0
         abar, abar_previous = float(self.alphas_cumprod[t]), float(self.alphas_cumprod[t_previous])

@@ -19,7 +19,10 @@ COMPARED_SETTINGS = ('n_per_object', 'objects', 'seed', 'protocol')
 
 def _hand_metrics(values: dict) -> HandMetrics:
     metrics = {key: Metric(**values[key]) for key in ('success_pct', 'diversity_rad', 'collision_mm')}
-    return HandMetrics(**metrics, samples=values.get('samples', 0), successes=values.get('successes', 0))
+    clean = values.get('clean_success_pct')        # None in reports made before clean success existed
+    return HandMetrics(**metrics, clean_success_pct=Metric(**clean) if clean else None,
+                       samples=values.get('samples', 0), successes=values.get('successes', 0),
+                       clean_successes=values.get('clean_successes', 0))
 
 
 def report_from_dict(values: dict) -> EvaluationReport:
