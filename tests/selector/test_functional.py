@@ -103,3 +103,20 @@ def test_the_oracle_ablation_gives_the_true_parts_and_unknown_choices_are_refuse
     assert Ablation().segmentation_of(model, task, mug.labels) is model
     with pytest.raises(ValueError, match='normals'):
         Ablation(normals='guessed')
+    with pytest.raises(ValueError, match='min_hold_fraction'):
+        Ablation(min_hold_fraction=-0.1)
+
+
+def test_a_kettle_body_is_held_for_pour_and_its_spout_kept_free():
+    """The outside of a closed vessel is its wall (wrap_grasp), not `contain`: "pour" may hold it."""
+    kettle = procedural_object('kettle', 0)
+    labels = {SEEN_LABELS[i] for i in np.unique(kettle.labels)}
+    assert {'wrap_grasp', 'pourable', 'grasp', 'openable'} <= labels and 'contain' not in labels
+    tasks = {task.name: task for task in afforded_tasks(kettle, load_task_table())}
+    assert 'pour' in tasks and 'scoop' not in tasks            # nothing to scoop with on a closed kettle
+    wall = np.flatnonzero(kettle.labels == SEEN_LABELS.index('wrap_grasp'))
+    spout = kettle.points[kettle.labels == SEEN_LABELS.index('pourable')]
+    away = wall[cKDTree(spout).query(kettle.points[wall])[0] > 0.04][:40]    # wall points away from the spout
+    on_body = judge(kettle, tasks['pour'], (kettle.points[away] + 0.003 * kettle.normals[away])[None],
+                    np.array([True]))[0]
+    assert on_body.success and on_body.free_contacts == 0

@@ -107,6 +107,29 @@ def test_task_rule_says_when_no_candidate_keeps_the_free_part_free(sphere_cloud)
     assert selection.free_touched[best] == selection.free_touched.min()
 
 
+def test_a_grasp_holds_only_when_enough_of_its_contact_is_on_the_hold_part(sphere_cloud):
+    points, normals = sphere_cloud.points, sphere_cloud.normals
+    hold = (points[:, 0] < -0.035).astype(np.float32)          # a small handle cap
+    free = (points[:, 0] > 0.045).astype(np.float32)
+    side = np.array([-0.5, 1.0, 0.0]) / np.linalg.norm([-0.5, 1.0, 0.0])
+    straddles = _patch_hand(0.05 * side, side, radius_m=0.03)    # a palm beside the handle, a finger on it
+    cap = np.array([-1.0, 0.0, 0.55]) / np.linalg.norm([-1.0, 0.0, 0.55])
+    on_handle = _patch_hand(0.05 * cap, cap, radius_m=0.005)
+    hands = np.stack([straddles, on_handle])
+    one_point = select_task_grasp(points, normals, hold, free, 0.5, hands)   # default: one point is enough
+    most = select_task_grasp(points, normals, hold, free, 0.5, hands, SelectionConfig(min_hold_fraction=0.5))
+    assert 0 < one_point.hold_contacts[0] < 0.5 * one_point.contact_points[0]
+    assert one_point.feasible == 2 and list(one_point.holds) == [True, True]
+    assert most.feasible == 1 and list(most.holds) == [False, True] and most.best == 1
+    # Beside a grasp on the free part, the straddling one is the compromise: too little hold, nothing blocked.
+    on_free = _task_fixture(sphere_cloud)[3]
+    compromise = select_task_grasp(points, normals, hold, free, 0.5, np.stack([on_free, straddles]),
+                                   SelectionConfig(min_hold_fraction=0.5))
+    assert compromise.feasible == 0 and compromise.best == 1 and compromise.keeps_free
+    with pytest.raises(ValueError, match='min_hold_fraction 1.5'):
+        SelectionConfig(min_hold_fraction=1.5)
+
+
 def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sphere_cloud):
     hold, _, on_hold, on_free, _ = _task_fixture(sphere_cloud)
     hands = np.stack([on_free, on_hold])

@@ -192,6 +192,7 @@ class CaseResult:
     detail: dict = field(default_factory=dict)     # mode -> judgement fields
     understood: str = ''
     validated: dict = field(default_factory=dict)  # rule -> candidates best-first validated for its choice
+    feasible: dict = field(default_factory=dict)   # task rule -> its choice holds and keeps free on the cloud
     seconds: float = 0.0
     hands: dict = field(default_factory=dict, repr=False)   # mode -> chosen posed hand (M, 3), for renders
 
@@ -209,18 +210,25 @@ class Ablation:
     ``normals``: ``estimated`` (the pipeline's: free-space orientation, or towards the camera of a single
     view), ``centroid`` (the old rule: away from the centroid) or ``true`` (the mesh's, an oracle);
     ``segmentation``: ``model`` or ``oracle`` (the hold and free parts from the ground-truth labels);
-    ``free_check``: the selector's ``aligned`` or ``distance`` test of the free parts.
+    ``free_check``: the selector's ``aligned`` or ``distance`` test of the free parts;
+    ``min_hold_fraction``: the task rule's share of contact on the hold parts (0, its default: one point).
     """
 
     normals: str = 'estimated'
     segmentation: str = 'model'
     free_check: str = 'aligned'
+    min_hold_fraction: float = SelectionConfig.min_hold_fraction
 
     def __post_init__(self):
         """Refuse unknown choices before any model loads."""
         for name, choices in ABLATION_CHOICES.items():
             if getattr(self, name) not in choices:
                 raise ValueError(f'{name} {getattr(self, name)!r}; expected one of {choices}')
+        self.selection_config()
+
+    def selection_config(self) -> SelectionConfig:
+        """Return the task rule's thresholds under this ablation (SelectionConfig validates them)."""
+        return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction)
 
     def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
         """Return the normals the selector works with."""
@@ -309,7 +317,7 @@ class FunctionalBenchmark:
         self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
         self.tasks = load_task_table()
         self.ablation = ablation
-        self.config = SelectionConfig(free_check=ablation.free_check)
+        self.config = ablation.selection_config()
         self._hands = {}
 
     def close(self):
@@ -345,8 +353,10 @@ class FunctionalBenchmark:
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
             for rule in MODES:
-                case.chosen[rule], case.validated[rule] = self._best_first(rule, cloud, normals, segmentation,
-                                                                           unvalidated_hands, verdicts)
+                case.chosen[rule], case.validated[rule], feasible = self._best_first(
+                    rule, cloud, normals, segmentation, unvalidated_hands, verdicts)
+                if feasible is not None:
+                    case.feasible[rule] = feasible
             if len(first):
                 everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
                 case.achievable = any(j.success for j in everyone)
@@ -384,19 +394,26 @@ class FunctionalBenchmark:
                                  hands, self.config)
 
     def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts) -> tuple:
-        """(chosen index or -1, candidates validated): rank before physics, validate in order, first valid."""
+        """(chosen index or -1, candidates validated, feasible): rank before physics, validate in order.
+
+        ``feasible`` (task rule; None for the paper's) says whether the selector, reading the cloud and the
+        network's parts, believed its choice holds the hold parts and keeps the free parts free: a failure
+        it believed feasible is the segmentation's or the cloud's fault, one it did not is the candidates'.
+        """
         try:
-            order = self._rank(rule, cloud, normals, segmentation, hands).order
+            selection = self._rank(rule, cloud, normals, segmentation, hands)
         except SelectionError:
-            return -1, 0
-        order = order[:self.max_validated]
+            return -1, 0, None
+        order = selection.order[:self.max_validated]
         for start in range(0, len(order), self.batch):
             chunk = order[start:start + self.batch]
             verdicts.ensure(chunk)
             for i in chunk:
                 if verdicts.valid[i]:
-                    return int(i), start + len(chunk)
-        return -1, len(order)
+                    feasible = None if selection.holds is None else \
+                        bool(selection.holds[i] and selection.free_touched[i] == 0)
+                    return int(i), start + len(chunk), feasible
+        return -1, len(order), None
 
 
 def case_key(obj_name: str, hand: str, view: str) -> str:

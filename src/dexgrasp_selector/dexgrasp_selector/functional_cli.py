@@ -50,8 +50,13 @@ def parse_args(argv=None):
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
     ablation.add_argument('--segmentation', choices=ABLATION_CHOICES['segmentation'], default='model')
     ablation.add_argument('--free-check', choices=ABLATION_CHOICES['free_check'], default='aligned')
+    ablation.add_argument('--min-hold-fraction', type=float, default=Ablation.min_hold_fraction,
+                          help="the task rule's share of contact on hold parts (0: one point is enough)")
     args = parser.parse_args(argv)
-    args.ablation = Ablation(args.normals, args.segmentation, args.free_check)
+    try:
+        args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction)
+    except ValueError as error:
+        parser.error(str(error))
     return args
 
 
@@ -108,7 +113,8 @@ MODE_TITLES = {'task': 'task rule', 'paper': 'paper rule', 'task_all': 'task rul
 
 def ablation_flags(ablation: Ablation) -> str:
     """Return the command-line flags of the ablations that differ from the pipeline's own."""
-    return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in ABLATION_CHOICES
+    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction',)
+    return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in names
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
 
@@ -172,9 +178,17 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     for r in rows:
         if not r['success']['task']:
             reason = failure_reason(r['detail']['task'], r['chosen']['task'] >= 0)
-            failures[reason] = failures.get(reason, 0) + 1
-    lines += ['', '## Why the task rule failed', '', '| reason | cases |', '|---|---:|']
-    lines += [f'| {reason} | {n} |' for reason, n in sorted(failures.items(), key=lambda item: -item[1])]
+            believed = r.get('feasible', {}).get('task')
+            counts = failures.setdefault(reason, [0, 0, 0])
+            counts[0 if believed is None else 1 if believed else 2] += 1
+    lines += ['', '## Why the task rule failed', '',
+              'Split by what the selector believed of its choice on the cloud with the network\'s parts: '
+              '*feasible* (it holds the hold parts and keeps the free parts free: the segmentation or the '
+              'cloud misled it) or *compromise* (no valid candidate it ranked was feasible: the candidates '
+              'fell short).', '',
+              '| reason | cases | believed feasible | compromise |', '|---|---:|---:|---:|']
+    lines += [f'| {reason} | {sum(n)} | {n[1]} | {n[2]} |'
+              for reason, n in sorted(failures.items(), key=lambda item: -sum(item[1]))]
     if renders:
         (args.out / 'renders').mkdir(exist_ok=True)
         lines += ['', '## Chosen grasps where the rules disagree (green: hold parts, red: free parts)', '']

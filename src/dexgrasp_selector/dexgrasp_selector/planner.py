@@ -532,6 +532,11 @@ def _free_note(selection) -> str:
                 'where one is at least half as likely' + _free_note(replace(selection, hold_relaxed=False)))
     if not selection.free_mask.any():
         return '; the task keeps nothing free'
+    best = selection.best
+    if selection.keeps_free and not selection.holds[best]:
+        return (f'; keeps the free parts free, but NO candidate that does holds the hold parts: the chosen '
+                f'one has {int(selection.hold_contacts[best])} of '
+                f'{int(selection.contact_points[best])} contact points there (sample more candidates)')
     if selection.keeps_free:
         return f'; keeps the free parts free ({selection.feasible} of {len(selection.contact_points)} do)'
     touched = int(selection.free_touched[selection.best])

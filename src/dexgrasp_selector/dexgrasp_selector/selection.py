@@ -14,7 +14,10 @@
   ``free_check: distance``, it did, and every body grasp of a mug failed "pour"); among those with
   contact on the hold region, the smallest Chamfer distance from contact region to hold region wins. When
   no candidate keeps the free parts free, the best compromise (fewest free points touched) wins and the
-  selection says so.
+  selection says so. ``min_hold_fraction`` (default 0: one contact point is enough) can demand that a share
+  of the contact lie on the hold region, as the functional judge does (half); measured, it changed 8 of
+  160 choices and lost 2 successes (the Chamfer term already prefers grasps on the hold region), so it is
+  off.
 * ``paper`` mode: the paper's rule (Sec. 3.4), the valid grasp whose contact region has the smallest
   Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
   the named region: for "pour" that is the spout.
@@ -46,9 +49,12 @@ class SelectionConfig:
     mode: str = 'task'
     free_margin_m: float = 0.015      # a hand point this close to a free part blocks it
     free_check: str = 'aligned'       # 'aligned': margin in aligned distance (in front of the part), or plain
+    min_hold_fraction: float = 0.0    # task mode: share of a grasp's contact that must be on hold parts
 
     def __post_init__(self):
-        """Refuse an unknown mode or free check at construction, not at the first plan."""
+        """Refuse an unknown mode or free check, or a share outside [0, 1], at construction."""
+        if not 0.0 <= self.min_hold_fraction <= 1.0:
+            raise ValueError(f'min_hold_fraction {self.min_hold_fraction}; expected a share in [0, 1]')
         if self.mode not in SELECTION_MODES:
             raise ValueError(f'selection mode {self.mode!r}; expected one of {SELECTION_MODES}')
         if self.free_check not in FREE_CHECKS:
@@ -80,12 +86,14 @@ class Selection:
         """True when the chosen grasp leaves every free part free (always true in paper mode)."""
         return self.free_touched is None or int(self.free_touched[self.best]) == 0
 
+    holds: np.ndarray = None          # (K,) bool, enough of the contact on the hold region (task mode)
+
     @property
     def feasible(self) -> int:
-        """How many candidates touch the hold region and keep the free parts free."""
+        """How many candidates hold the hold region and keep the free parts free."""
         if self.free_touched is None:
             return len(self.order)
-        return int(((self.free_touched == 0) & (self.hold_contacts >= 1)).sum())
+        return int(((self.free_touched == 0) & self.holds).sum())
 
 
 def contact_regions(object_points: np.ndarray, object_normals: np.ndarray, hand_points: np.ndarray,
@@ -194,7 +202,8 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     The hold (free) region is ``hold_scores (free_scores) >= region_threshold`` (the map's
     ``task_threshold``). Order: grasps that keep every free part free and touch the hold region, by
     Chamfer distance; then the rest by (free points touched, Chamfer distance), so the first is the best
-    compromise when no grasp is feasible (``Selection.keeps_free`` tells).
+    compromise when no grasp is feasible (``Selection.keeps_free`` tells). A grasp holds the hold region
+    when at least one contact point and ``config.min_hold_fraction`` of them are on it.
     """
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
@@ -208,11 +217,12 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
                                                                  hold_mask, config)
     hold_contacts = (masks & hold_mask).sum(axis=1)
+    holds = (hold_contacts >= 1) & (hold_contacts >= config.min_hold_fraction * counts)
     free_normals = np.asarray(object_normals)[free_mask] if config.free_check == 'aligned' else None
     touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m, free_normals,
                                   config.aligned_gamma)
-    infeasible = ((touched > 0) | (hold_contacts < 1)).astype(np.int64)
+    infeasible = ((touched > 0) | ~holds).astype(np.int64)
     keys = np.lexsort((chamfer[with_contact], touched[with_contact], infeasible[with_contact]))
     order = with_contact[keys]
     return Selection(order, chamfer, counts, masks, hold_mask, hold_contacts, touched, free_mask, 'task',
-                     relaxed)
+                     relaxed, holds)

@@ -2,7 +2,10 @@
 
 Every family returns a list of labelled parts; each part carries the one affordance a person would
 name for touching it there (a mug's handle is ``grasp``, its inside ``contain``, its rim
-``pourable``, its wall ``wrap_grasp``). Families cover all 18 OpenAD affordances.
+``pourable``, its wall ``wrap_grasp``). The outside of a closed vessel (kettle, teapot, pedal bin) is its
+wall, ``wrap_grasp``, as a mug's is: ``contain`` is only a surface a hand in it would block (was the whole
+kettle body, so "pour" kept a kettle's body free and only its handle was holdable). Families cover all 18
+OpenAD affordances.
 """
 import numpy as np
 
@@ -114,7 +117,7 @@ def kettle(rng, teapot: bool = False):
     lid_r = radii[-1]
     parts = lathe_parts([
         (np.array([[0.0, 0.0], [radii[0], 0.0]]), 'none'),
-        (np.stack([radii, zs], axis=-1), 'contain'),
+        (np.stack([radii, zs], axis=-1), 'wrap_grasp'),
         (np.array([[lid_r, h], [lid_r * 0.6, h + 0.012], [0.0, h + 0.015]]), 'openable'),
     ])
     parts.append(ellipsoid([0.012, 0.012, 0.01], [0, 0, h + 0.02], 'openable'))
@@ -298,11 +301,11 @@ def door(rng):
 
 
 def trash_can(rng):
-    """Pedal bin: body to contain, lid to open, pedal to press."""
+    """Pedal bin: body to wrap, lid to open, pedal to press."""
     r, h = _u(rng, 0.1, 0.16), _u(rng, 0.25, 0.4)
     parts = lathe_parts([
         (np.array([[0.0, 0.0], [r, 0.0]]), 'none'),
-        (np.array([[r, 0.0], [r * 1.05, h]]), 'contain'),
+        (np.array([[r, 0.0], [r * 1.05, h]]), 'wrap_grasp'),
         (np.array([[r * 1.07, h], [r * 0.8, h + 0.03], [0.0, h + 0.04]]), 'openable'),
     ])
     return parts + [box([0.08, 0.05, 0.015], [0, r + 0.025, 0.02], 'press')]
