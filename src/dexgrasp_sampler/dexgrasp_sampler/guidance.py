@@ -90,8 +90,11 @@ class GuidanceConfig:
 
 
 UNGUIDED = GuidanceConfig()
-# What sampler_node and sample_grasps use unless told otherwise (the measured choice, docs/results.md).
-DEFAULT_GUIDANCE = GuidanceConfig(mode='guided+refine')
+# What sampler_node and sample_grasps use unless told otherwise: unguided, with the guided modes' measured
+# best settings ready for `guidance:=guided+refine`. Guidance helps EZGripper and Allegro but costs
+# ShadowHand and Robotiq-3F 7-11 points of success, Barrett's sign changes with the seed, and the graph's
+# functional, speed and reliability figures were all measured unguided (docs/results.md).
+DEFAULT_GUIDANCE = GuidanceConfig(mode='none')
 
 
 def add_guidance_arguments(parser, default: GuidanceConfig) -> None:
