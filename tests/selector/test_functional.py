@@ -105,6 +105,9 @@ def test_the_oracle_ablation_gives_the_true_parts_and_unknown_choices_are_refuse
         Ablation(normals='guessed')
     with pytest.raises(ValueError, match='min_hold_fraction'):
         Ablation(min_hold_fraction=-0.1)
+    with pytest.raises(ValueError, match='free_margin_m'):
+        Ablation(free_margin_m=-0.01)
+    assert Ablation(free_margin_m=0.025).selection_config().free_margin_m == 0.025
 
 
 def test_a_kettle_body_is_held_for_pour_and_its_spout_kept_free():

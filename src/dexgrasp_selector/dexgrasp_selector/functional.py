@@ -211,13 +211,15 @@ class Ablation:
     view), ``centroid`` (the old rule: away from the centroid) or ``true`` (the mesh's, an oracle);
     ``segmentation``: ``model`` or ``oracle`` (the hold and free parts from the ground-truth labels);
     ``free_check``: the selector's ``aligned`` or ``distance`` test of the free parts;
-    ``min_hold_fraction``: the task rule's share of contact on the hold parts (0, its default: one point).
+    ``min_hold_fraction``: the task rule's share of contact on the hold parts (0, its default: one point);
+    ``free_margin_m``: how close a hand point may come to a free part before it blocks it.
     """
 
     normals: str = 'estimated'
     segmentation: str = 'model'
     free_check: str = 'aligned'
     min_hold_fraction: float = SelectionConfig.min_hold_fraction
+    free_margin_m: float = SelectionConfig.free_margin_m
 
     def __post_init__(self):
         """Refuse unknown choices before any model loads."""
@@ -228,7 +230,8 @@ class Ablation:
 
     def selection_config(self) -> SelectionConfig:
         """Return the task rule's thresholds under this ablation (SelectionConfig validates them)."""
-        return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction)
+        return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction,
+                               free_margin_m=self.free_margin_m)
 
     def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
         """Return the normals the selector works with."""

@@ -52,9 +52,12 @@ def parse_args(argv=None):
     ablation.add_argument('--free-check', choices=ABLATION_CHOICES['free_check'], default='aligned')
     ablation.add_argument('--min-hold-fraction', type=float, default=Ablation.min_hold_fraction,
                           help="the task rule's share of contact on hold parts (0: one point is enough)")
+    ablation.add_argument('--free-margin-m', type=float, default=Ablation.free_margin_m,
+                          help="the task rule's margin around free parts, m")
     args = parser.parse_args(argv)
     try:
-        args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction)
+        args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction,
+                                 args.free_margin_m)
     except ValueError as error:
         parser.error(str(error))
     return args
@@ -111,9 +114,14 @@ MODE_TITLES = {'task': 'task rule', 'paper': 'paper rule', 'task_all': 'task rul
                'paper_all': 'paper rule, all validated'}
 
 
+def subset_flag(name: str, chosen, everything) -> str:
+    """Return ``--name a b`` when only some of ``everything`` ran, else nothing."""
+    return '' if list(chosen) == list(everything) else f' --{name} {" ".join(chosen)}'
+
+
 def ablation_flags(ablation: Ablation) -> str:
     """Return the command-line flags of the ablations that differ from the pipeline's own."""
-    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction',)
+    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'free_margin_m')
     return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in names
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
@@ -145,6 +153,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     command = (f'evaluate_functional --out {args.out} --physics {args.physics} --best-first-candidates '
                f'{args.best_first_candidates} --validate-all {args.validate_all} --procedural-per-family '
                f'{args.procedural_per_family}{" --no-real" if args.no_real else ""} --seed {args.seed}'
+               f'{subset_flag("hands", args.hands, HAND_NAMES)}{subset_flag("views", args.views, VIEWS)}'
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
@@ -182,10 +191,10 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
             counts = failures.setdefault(reason, [0, 0, 0])
             counts[0 if believed is None else 1 if believed else 2] += 1
     lines += ['', '## Why the task rule failed', '',
-              'Split by what the selector believed of its choice on the cloud with the network\'s parts: '
-              '*feasible* (it holds the hold parts and keeps the free parts free: the segmentation or the '
-              'cloud misled it) or *compromise* (no valid candidate it ranked was feasible: the candidates '
-              'fell short).', '',
+              'Split by what the selector believed of its choice, on the cloud with the parts it was given '
+              '(the network\'s, or the truth under --segmentation oracle): *feasible* (it holds the hold '
+              'parts and keeps the free parts free: the parts or the cloud misled it) or *compromise* (no '
+              'valid candidate it ranked was feasible: the candidates fell short).', '',
               '| reason | cases | believed feasible | compromise |', '|---|---:|---:|---:|']
     lines += [f'| {reason} | {sum(n)} | {n[1]} | {n[2]} |'
               for reason, n in sorted(failures.items(), key=lambda item: -sum(item[1]))]

@@ -15,9 +15,9 @@
   contact on the hold region, the smallest Chamfer distance from contact region to hold region wins. When
   no candidate keeps the free parts free, the best compromise (fewest free points touched) wins and the
   selection says so. ``min_hold_fraction`` (default 0: one contact point is enough) can demand that a share
-  of the contact lie on the hold region, as the functional judge does (half); measured, it changed 8 of
-  160 choices and lost 2 successes (the Chamfer term already prefers grasps on the hold region), so it is
-  off.
+  of the contact lie on the hold region, as the functional judge does (half); measured on 340 cases it
+  changed 22 choices for 7 successes gained and 5 lost (the Chamfer term already prefers grasps on the
+  hold region), so it is off.
 * ``paper`` mode: the paper's rule (Sec. 3.4), the valid grasp whose contact region has the smallest
   Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
   the named region: for "pour" that is the spout.
@@ -52,7 +52,9 @@ class SelectionConfig:
     min_hold_fraction: float = 0.0    # task mode: share of a grasp's contact that must be on hold parts
 
     def __post_init__(self):
-        """Refuse an unknown mode or free check, or a share outside [0, 1], at construction."""
+        """Refuse an unknown mode or free check, a share outside [0, 1] or a negative margin at once."""
+        if self.free_margin_m < 0.0:
+            raise ValueError(f'free_margin_m {self.free_margin_m}; expected >= 0')
         if not 0.0 <= self.min_hold_fraction <= 1.0:
             raise ValueError(f'min_hold_fraction {self.min_hold_fraction}; expected a share in [0, 1]')
         if self.mode not in SELECTION_MODES:
