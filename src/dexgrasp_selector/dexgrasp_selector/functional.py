@@ -400,8 +400,8 @@ class FunctionalBenchmark:
         """(chosen index or -1, candidates validated, feasible): rank before physics, validate in order.
 
         ``feasible`` (task rule; None for the paper's) says whether the selector, reading the cloud and the
-        network's parts, believed its choice holds the hold parts and keeps the free parts free: a failure
-        it believed feasible is the segmentation's or the cloud's fault, one it did not is the candidates'.
+        parts it was given, believed its choice holds the hold parts and keeps the free parts free: a
+        failure it believed feasible is the parts' or the cloud's fault, one it did not is the candidates'.
         """
         try:
             selection = self._rank(rule, cloud, normals, segmentation, hands)

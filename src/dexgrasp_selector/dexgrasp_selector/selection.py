@@ -77,6 +77,7 @@ class Selection:
     free_mask: np.ndarray = None      # (N,) bool, the free region (task mode)
     mode: str = 'paper'
     hold_relaxed: bool = False        # task mode: the hold region is the relaxed one (no hold arg-max point)
+    holds: np.ndarray = None          # (K,) bool, enough of the contact on the hold region (task mode)
 
     @property
     def best(self) -> int:
@@ -87,8 +88,6 @@ class Selection:
     def keeps_free(self) -> bool:
         """True when the chosen grasp leaves every free part free (always true in paper mode)."""
         return self.free_touched is None or int(self.free_touched[self.best]) == 0
-
-    holds: np.ndarray = None          # (K,) bool, enough of the contact on the hold region (task mode)
 
     @property
     def feasible(self) -> int:
