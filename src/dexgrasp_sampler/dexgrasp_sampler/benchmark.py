@@ -89,17 +89,14 @@ def _parse_run(run: str, checkpoint_steps: int):
     raise SystemExit(f'unknown run {run!r}: expected ddim or ddpm<T>')
 
 
-def _time_call(sampler, points, hand: str, args, kind: str, repeats: int, guidance=None) -> dict:
+def _time_call(sampler, points, hand: str, args, kind: str, repeats: int, guidance) -> dict:
     """Best and median wall time and the peak memory of ``repeats`` sampling calls."""
     walls, peaks, growths = [], [], []
     for _ in range(max(1, repeats)):
         reset = _reset_peak()
         before = _status_mib('VmRSS') or 0.0
         started = time.perf_counter()
-        if guidance is None:
-            sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0)
-        else:
-            sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0, guidance=guidance)
+        sampler.sample(points, hand, args.num_grasps, kind, args.ddim_steps, seed=0, guidance=guidance)
         walls.append(time.perf_counter() - started)
         peaks.append(_peak_mib(reset))
         growths.append(peaks[-1] - before)
@@ -135,12 +132,12 @@ def main(argv=None) -> int:
         runner = sampler if T == trained_steps else timing_only_sampler(sampler, T)
         weights = 'checkpoint' if runner is sampler else 'timing-only (untrained)'
         evals = len(runner.policy.scheduler.ddim_timesteps(args.ddim_steps)) if kind == 'ddim' else T
-        label = f'ddim{args.ddim_steps}' if kind == 'ddim' else 'ddpm'
-        modes = [None] if kind != 'ddim' or args.guidance == ['none'] else args.guidance
+        base_label = f'ddim{args.ddim_steps}' if kind == 'ddim' else 'ddpm'
+        modes = args.guidance if kind == 'ddim' else ['none']
         for mode, hand in [(mode, hand) for mode in modes for hand in hands]:
-            guidance = None if mode is None else GuidanceConfig(mode=mode)
-            if guidance is not None:
-                label = f'ddim{args.ddim_steps}' + ('' if mode == 'none' else f'+{mode}')
+            guidance = GuidanceConfig(mode=mode)
+            label = f'{base_label}+{mode}' if guidance.active else base_label
+            if guidance.active:
                 runner.sample(points, hand, 4, 'ddim', 2, seed=0, guidance=guidance)     # warm-up
             result = _time_call(runner, points, hand, args, kind, args.repeats if kind == 'ddim' else
                                 args.ddpm_repeats, guidance)

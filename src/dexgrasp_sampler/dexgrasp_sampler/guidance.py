@@ -94,7 +94,7 @@ UNGUIDED = GuidanceConfig()
 # best settings ready for `guidance:=guided+refine`. Guidance helps EZGripper and Allegro but costs
 # ShadowHand and Robotiq-3F 7-11 points of success, Barrett's sign changes with the seed, and the graph's
 # functional, speed and reliability figures were all measured unguided (docs/results.md).
-DEFAULT_GUIDANCE = GuidanceConfig(mode='none')
+DEFAULT_GUIDANCE = UNGUIDED
 
 
 def add_guidance_arguments(parser, default: GuidanceConfig) -> None:
@@ -211,9 +211,12 @@ class PenetrationGuidance:
         translation_step = units[0][:, :3] if self.rotation is None else \
             torch.einsum('bij,bj->bi', self.rotation, units[0][:, :3])
         falls_translation = (normals * translation_step[:, None]).sum(-1) * active
-        with torch.no_grad():
-            ahead = self._points(h + _FORWARD_DIFFERENCE * units[1])
-        falls_joints = (normals * (ahead - points)).sum(-1) / _FORWARD_DIFFERENCE * active
+        if config.moves == 'translation':       # no joint direction: spare the FK of the difference
+            falls_joints = torch.zeros_like(falls_translation)
+        else:
+            with torch.no_grad():
+                ahead = self._points(h + _FORWARD_DIFFERENCE * units[1])
+            falls_joints = (normals * (ahead - points)).sum(-1) / _FORWARD_DIFFERENCE * active
         falls = torch.stack([falls_translation, falls_joints], dim=-1)              # (B, P, 2)
         falls, residual64 = falls.double(), residual.double()
         gram = torch.einsum('bpi,bpj->bij', falls, falls)

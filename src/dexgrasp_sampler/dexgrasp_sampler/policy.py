@@ -145,10 +145,6 @@ class MultiHandDiffuser(nn.Module):
         normals = obs.get('object_normals')
         if normals is None:
             raise ValueError(f'guidance {config.mode!r} needs object_normals (N, 3) with the object points')
-        normals = torch.as_tensor(normals, dtype=torch.float32, device=object_points.device)
-        if normals.shape != object_points.shape:
-            raise ValueError(f'object_normals has shape {tuple(normals.shape)}; expected '
-                             f'{tuple(object_points.shape)}, one per object point')
         return PenetrationGuidance(self.hand_clouds.model(spec.class_id), object_points, normals, config,
                                    rotation)
 

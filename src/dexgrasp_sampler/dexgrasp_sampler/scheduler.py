@@ -63,7 +63,7 @@ class NoiseScheduler:
         return sorted({int(round(v)) for v in torch.linspace(0, self.n_steps - 1, n).tolist()}, reverse=True)
 
     def predict_x0(self, x_t: torch.Tensor, eps: torch.Tensor, t: int) -> torch.Tensor:
-        """Return the clean-sample estimate x0_hat of x_t and the predicted noise (clipped like the steps)."""
+        """Return the clean-sample estimate x0_hat of x_t from the predicted noise (clipped as the steps)."""
         return self._x0(x_t, eps, t)
 
     def ddim_step(self, eps: torch.Tensor, t: int, t_previous: int, x_t: torch.Tensor) -> torch.Tensor:
