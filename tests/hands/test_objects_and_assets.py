@@ -50,3 +50,21 @@ def test_missing_assets_name_the_variable(monkeypatch, tmp_path):
     monkeypatch.setenv(assets.ASSETS_ENV, str(tmp_path / 'nowhere'))
     with pytest.raises(assets.AssetsNotFound, match='DEXGRASP_ASSETS'):
         assets.assets_root()
+
+
+def test_the_unseen_side_of_a_round_object_mirrors_its_seen_side():
+    import trimesh
+    from dexgrasp_hands.objects import estimate_normals, mirrored_unseen_side, view_depth
+    sphere = sample_object_cloud(trimesh.creation.icosphere(subdivisions=3, radius=0.05), 2048, seed=0)
+    camera = np.array([0.0, 0.5, 0.0])
+    seen = sphere.points[sphere.points[:, 1] > 0.002]          # what a camera on +y sees: the near half
+    normals = estimate_normals(seen, viewpoint=camera)
+    assert view_depth(seen, camera).middle == pytest.approx(0.5, abs=0.005)    # the sphere's centre
+    back, back_normals, source = mirrored_unseen_side(seen, normals, camera, gap_m=0.01)
+    assert len(back) > 0.7 * len(seen) and np.all(source < len(seen))
+    radius = np.linalg.norm(back, axis=1)
+    assert np.all(np.abs(radius - 0.05) < 0.004)                # on the sphere, on the far side
+    assert np.all(back[:, 1] < 0.0) and np.all(back_normals[:, 1] <= 0.05)    # facing away from the camera
+    assert np.allclose(back[:, [0, 2]], seen[source][:, [0, 2]], atol=1e-3)   # moved along the view only
+    with pytest.raises(ValueError, match='centre'):
+        view_depth(seen, seen.mean(axis=0))

@@ -20,7 +20,7 @@ from visualization_msgs.msg import MarkerArray
 from dexgrasp_hands.cloud_msgs import xyz_to_cloud
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_selector import bags
-from dexgrasp_selector.graph import example_cloud_path, SERVICES
+from dexgrasp_selector.graph import example_cloud_path, SERVICES, true_parts_note
 from ros_harness import NodeProcess, RosClient
 
 DOMAIN_ID = 72
@@ -89,6 +89,11 @@ def test_plan_returns_a_valid_stamped_grasp(graph, mug_points):
     client, _, _ = graph
     response = client.call(PlanFunctionalGrasp, PLAN, _request(mug_points), timeout_s=300.0)
     _assert_valid_stamped(response, 'camera', 'allegro')
+    # run_graph's check against the example's true parts uses the selector's own contact rule.
+    labels = np.load(example_cloud_path())['part_labels']
+    note = true_parts_note(response, mug_points.astype(np.float32), labels)
+    quality = response.best_grasp.quality
+    assert f' of {quality.contact_points} contact points on hold parts' in note, (note, quality)
 
 
 def test_two_concurrent_plans_are_both_answered_unmixed(graph, mug_points):

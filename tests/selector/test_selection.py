@@ -210,3 +210,42 @@ def test_best_first_goes_on_until_k_are_valid_and_respects_the_cap():
     assert calls == [[0, 1, 2], [3, 4, 5], [6, 7, 8]] and len(checked) == 9
     calls.clear()
     assert len(best_first(range(10), validate, batch=3, k=5, max_validated=4)) == 4 and calls[-1] == [3]
+
+
+def test_on_a_single_view_the_unseen_side_of_a_free_part_is_kept_free(sphere_cloud):
+    camera = np.array([0.0, 0.5, 0.0])
+    seen = sphere_cloud.points[:, 1] > 0.002                     # the camera on +y sees the near half
+    points, normals = sphere_cloud.points[seen], sphere_cloud.normals[seen]
+    hold = (points[:, 0] < 0.0).astype(np.float32)
+    free = (points[:, 2] > 0.035).astype(np.float32)              # the top cap, its far half unseen
+    on_hold = _patch_hand(np.array([-0.05, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), radius_m=0.01)
+    back_cap = np.array([0.0, -0.6, 0.8])
+    behind = np.concatenate([on_hold, _patch_hand(0.05 * back_cap, back_cap, radius_m=0.01)])
+    hands = np.stack([behind, np.concatenate([on_hold, on_hold])])
+    seen_only = select_task_grasp(points, normals, hold, free, 0.5, hands)
+    guessed = select_task_grasp(points, normals, hold, free, 0.5, hands, viewpoint=camera)
+    assert list(seen_only.free_touched) == [0, 0] and seen_only.unseen_free == 0
+    assert guessed.free_touched[0] > 0 and guessed.free_touched[1] == 0 and guessed.unseen_free > 0
+    assert guessed.best == 1 and guessed.feasible == 1
+    # The guess forbids, it never holds: the hold contacts are those on the seen cloud.
+    assert list(guessed.hold_contacts) == list(seen_only.hold_contacts)
+
+
+def test_grasps_that_also_keep_the_maybe_free_parts_free_come_first(sphere_cloud):
+    points, normals = sphere_cloud.points, sphere_cloud.normals
+    hold, _, on_hold, _, _ = _task_fixture(sphere_cloud)
+    # The upper -x quarter is held by its arg-max but a free label is a close second (score 0.5).
+    maybe = ((points[:, 0] < 0.0) & (points[:, 2] > 0.02)).astype(np.float32) * 0.5
+    upper = _patch_hand(0.05 * np.array([-0.6, 0.0, 0.8]), np.array([-0.6, 0.0, 0.8]), radius_m=0.01)
+    hands = np.stack([np.concatenate([on_hold, upper]), np.concatenate([on_hold, on_hold])])
+    sure_only = select_task_grasp(points, normals, hold, maybe, 0.99, hands,
+                                  SelectionConfig(free_threshold=1.0))
+    graded = select_task_grasp(points, normals, hold, maybe, 0.99, hands)
+    assert sure_only.best == 0 and sure_only.feasible == 2       # covers more of the hold region
+    assert list(graded.keeps_maybe_free) == [False, True] and graded.best == 1 and graded.feasible == 2
+    # When the maybe-free parts leave nothing to hold, the surely free ones decide alone.
+    everywhere = np.full(len(points), 0.5, dtype=np.float32)
+    fallback = select_task_grasp(points, normals, hold, everywhere, 0.99, hands)
+    assert not fallback.keeps_maybe_free.any() and fallback.best == 0
+    with pytest.raises(ValueError, match='free_threshold'):
+        SelectionConfig(free_threshold=0.0)

@@ -173,6 +173,60 @@ def estimate_normals(points: np.ndarray, k_neighbours: int = 30, viewpoint=None,
     return normals.astype(np.float32)
 
 
+@dataclass(frozen=True)
+class ViewDepth:
+    """A single view seen along its viewing axis: each point's depth and the object's estimated width.
+
+    The camera sees the front; the back is unseen. ``width`` is the object's depth estimated from what is
+    seen: the smaller extent across the view (a round object is as deep as it is wide), or the seen depth
+    range when that is larger. ``middle`` is the depth of the object's middle.
+    """
+
+    axis: np.ndarray     # (3,) unit, from the camera towards the cloud's centroid
+    depth: np.ndarray    # (N,) distance of each point from the camera along ``axis``
+    width: float
+
+    @property
+    def middle(self) -> float:
+        """Depth of the plane about which a round object's back mirrors its front."""
+        return float(self.depth.min() + self.width / 2)
+
+
+def view_depth(points: np.ndarray, viewpoint) -> ViewDepth:
+    """Return the depth frame of a single view seen from ``viewpoint``; ValueError: camera at its centre."""
+    points = np.asarray(points, dtype=np.float64)
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    axis = points.mean(axis=0) - viewpoint
+    if np.linalg.norm(axis) < 1e-6:
+        raise ValueError('the viewpoint lies at the cloud\'s centre; it cannot be the camera')
+    axis /= np.linalg.norm(axis)
+    depth = (points - viewpoint) @ axis
+    across = points - np.outer(depth, axis)
+    across -= across.mean(axis=0)
+    basis = np.linalg.svd(across, full_matrices=False)[2][:2]     # the two directions across the view
+    extents = np.ptp(across @ basis.T, axis=0)
+    return ViewDepth(axis, depth, max(float(extents.min()), float(np.ptp(depth))))
+
+
+def mirrored_unseen_side(points: np.ndarray, normals: np.ndarray, viewpoint, gap_m: float) -> tuple:
+    """(points (U, 3), normals (U, 3), source (U,)): a guess of a single view's unseen side.
+
+    Each seen point is reflected through the plane across the view at the object's middle (exact for
+    round objects: a mug's far rim mirrors its near rim), normals reflected with it; copies within
+    ``gap_m`` of a seen point are dropped (that side was seen). ``source`` indexes the seen point each copy
+    comes from, so whatever is known of it (a part score) carries over.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    frame = view_depth(points, viewpoint)
+    shift = 2.0 * (frame.middle - frame.depth)
+    mirrored = points + shift[:, None] * frame.axis
+    reflected = np.asarray(normals, dtype=np.float64)
+    reflected = reflected - 2.0 * (reflected @ frame.axis)[:, None] * frame.axis
+    unseen = cKDTree(points).query(mirrored, distance_upper_bound=gap_m)[0] > gap_m
+    source = np.flatnonzero(unseen)
+    return mirrored[source].astype(np.float32), reflected[source].astype(np.float32), source
+
+
 def _free_space_sign(points: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """(N,) +1 where +normal has more free space than -normal, -1 for the reverse, 0 when undecided."""
     k = min(FREE_SPACE_NEIGHBOURS + 1, len(points))

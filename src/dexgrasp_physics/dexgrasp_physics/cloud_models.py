@@ -34,6 +34,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree, ConvexHull
 import trimesh
 
+from dexgrasp_hands.objects import view_depth
+
 from .pieces import ConvexPieces
 from .reconstruction import check_cloud, oriented_normals, reconstruct_mesh, ReconstructionError
 
@@ -89,16 +91,11 @@ def occluded_points(points: np.ndarray, viewpoint, step_m: float, depth_scale: f
     points and all the moved copies.
     """
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
-    axis = points.mean(axis=0) - viewpoint
-    if np.linalg.norm(axis) < 1e-6:
-        raise ReconstructionError('the viewpoint lies at the cloud\'s centre; it cannot be the camera')
-    axis /= np.linalg.norm(axis)
-    depth = (points - viewpoint) @ axis
-    across = points - np.outer(depth, axis)
-    across -= across.mean(axis=0)
-    basis = np.linalg.svd(across, full_matrices=False)[2][:2]     # the two directions across the view
-    extents = np.ptp(across @ basis.T, axis=0)
-    width = depth_scale * max(float(extents.min()), float(np.ptp(depth)))
+    try:
+        frame = view_depth(points, viewpoint)
+    except ValueError as error:
+        raise ReconstructionError(str(error)) from error
+    axis, depth, width = frame.axis, frame.depth, depth_scale * frame.width
     if mirror:        # the back mirrors the front about the object's middle (round objects: exact)
         back = np.maximum(depth, 2 * (depth.min() + width / 2) - depth)
     else:

@@ -212,7 +212,10 @@ class Ablation:
     ``segmentation``: ``model`` or ``oracle`` (the hold and free parts from the ground-truth labels);
     ``free_check``: the selector's ``aligned`` or ``distance`` test of the free parts;
     ``min_hold_fraction``: the task rule's share of contact on the hold parts (0, its default: one point);
-    ``free_margin_m``: how close a hand point may come to a free part before it blocks it.
+    ``free_margin_m``: how close a hand point may come to a free part before it blocks it;
+    ``unseen``: on a single view, the task rule also keeps the ``mirror``ed guess of the unseen side's free
+    parts free (the selector's default), or ``none`` (what it sees only);
+    ``free_threshold``: the task rule's maybe-free grade (SelectionConfig; 1 or ``task_threshold``: off).
     """
 
     normals: str = 'estimated'
@@ -220,6 +223,8 @@ class Ablation:
     free_check: str = 'aligned'
     min_hold_fraction: float = SelectionConfig.min_hold_fraction
     free_margin_m: float = SelectionConfig.free_margin_m
+    unseen: str = 'mirror'
+    free_threshold: float = SelectionConfig.free_threshold
 
     def __post_init__(self):
         """Refuse unknown choices before any model loads."""
@@ -231,7 +236,7 @@ class Ablation:
     def selection_config(self) -> SelectionConfig:
         """Return the task rule's thresholds under this ablation (SelectionConfig validates them)."""
         return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction,
-                               free_margin_m=self.free_margin_m)
+                               free_margin_m=self.free_margin_m, free_threshold=self.free_threshold)
 
     def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
         """Return the normals the selector works with."""
@@ -251,7 +256,7 @@ class Ablation:
 
 
 ABLATION_CHOICES = {'normals': ('estimated', 'centroid', 'true'), 'segmentation': ('model', 'oracle'),
-                    'free_check': FREE_CHECKS}
+                    'free_check': FREE_CHECKS, 'unseen': ('mirror', 'none')}
 
 
 class _Verdicts:
@@ -355,17 +360,19 @@ class FunctionalBenchmark:
             segmentation = self.ablation.segmentation_of(segmented, task, obj.labels[truth])
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
+            viewpoint = camera if self.ablation.unseen == 'mirror' else None
             for rule in MODES:
                 case.chosen[rule], case.validated[rule], feasible = self._best_first(
-                    rule, cloud, normals, segmentation, unvalidated_hands, verdicts)
+                    rule, cloud, normals, segmentation, unvalidated_hands, verdicts, viewpoint)
                 if feasible is not None:
                     case.feasible[rule] = feasible
             if len(first):
                 everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
                 case.achievable = any(j.success for j in everyone)
                 for rule, mode in zip(MODES, ALL_MODES):
-                    case.chosen[mode] = self._choose(rule, cloud, normals, segmentation,
-                                                     verdicts.hands_of(first), verdicts.valid[first])
+                    hands, valid = verdicts.hands_of(first), verdicts.valid[first]
+                    case.chosen[mode] = self._choose(rule, cloud, normals, segmentation, hands, valid,
+                                                     viewpoint)
             for mode, index in case.chosen.items():
                 judgement = judge(obj, task, verdicts.judged_of([index]), verdicts.true_valid[[index]])[0] \
                     if index >= 0 else Judgement(False, 0, 0, 0)
@@ -378,25 +385,25 @@ class FunctionalBenchmark:
             case.seconds = elapsed / max(len(results), 1)
         return results
 
-    def _choose(self, mode, cloud, normals, segmentation, hands, valid) -> int:
+    def _choose(self, mode, cloud, normals, segmentation, hands, valid, viewpoint) -> int:
         """Return the index (into all candidates) the rule picks among the valid ones, -1 when it cannot."""
         index = np.flatnonzero(valid)
         if len(index) == 0:
             return -1
         try:
-            selection = self._rank(mode, cloud, normals, segmentation, hands[index])
+            selection = self._rank(mode, cloud, normals, segmentation, hands[index], viewpoint)
         except SelectionError:
             return -1
         return int(index[selection.best])
 
-    def _rank(self, mode, cloud, normals, segmentation, hands):
+    def _rank(self, mode, cloud, normals, segmentation, hands, viewpoint=None):
         if mode == 'paper':
             return select_functional_grasp(cloud, normals, segmentation.scores, segmentation.threshold, hands,
                                            SelectionConfig(mode='paper'))
         return select_task_grasp(cloud, normals, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD,
-                                 hands, self.config)
+                                 hands, self.config, viewpoint)
 
-    def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts) -> tuple:
+    def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts, viewpoint) -> tuple:
         """(chosen index or -1, candidates validated, feasible): rank before physics, validate in order.
 
         ``feasible`` (task rule; None for the paper's) says whether the selector, reading the cloud and the
@@ -404,7 +411,7 @@ class FunctionalBenchmark:
         failure it believed feasible is the parts' or the cloud's fault, one it did not is the candidates'.
         """
         try:
-            selection = self._rank(rule, cloud, normals, segmentation, hands)
+            selection = self._rank(rule, cloud, normals, segmentation, hands, viewpoint)
         except SelectionError:
             return -1, 0, None
         order = selection.order[:self.max_validated]

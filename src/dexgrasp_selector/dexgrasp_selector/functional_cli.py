@@ -54,10 +54,15 @@ def parse_args(argv=None):
                           help="the task rule's share of contact on hold parts (0: one point is enough)")
     ablation.add_argument('--free-margin-m', type=float, default=Ablation.free_margin_m,
                           help="the task rule's margin around free parts, m")
+    ablation.add_argument('--free-threshold', type=float, default=Ablation.free_threshold,
+                          help="the task rule's free region: free score at least this")
+    ablation.add_argument('--unseen', choices=ABLATION_CHOICES['unseen'], default=Ablation.unseen,
+                          help="single views: keep the mirrored guess of the unseen side's free parts free "
+                               "(the selector's default) or judge by what is seen only")
     args = parser.parse_args(argv)
     try:
         args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction,
-                                 args.free_margin_m)
+                                 args.free_margin_m, args.unseen, args.free_threshold)
     except ValueError as error:
         parser.error(str(error))
     return args
@@ -121,7 +126,7 @@ def subset_flag(name: str, chosen, everything) -> str:
 
 def ablation_flags(ablation: Ablation) -> str:
     """Return the command-line flags of the ablations that differ from the pipeline's own."""
-    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'free_margin_m')
+    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'free_margin_m', 'free_threshold')
     return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in names
                    if getattr(ablation, name) != getattr(Ablation(), name))
 

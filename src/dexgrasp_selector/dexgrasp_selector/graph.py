@@ -151,6 +151,39 @@ def describe(response) -> str:
     ])
 
 
+def _posed_hand(response, surface_points: int = 512) -> tuple:
+    """(HandModel, joint config (1, D)) of the response's chosen grasp."""
+    from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
+    from dexgrasp_hands.hand_model import HandModel
+    from dexgrasp_msgs.msg import GraspArray
+    model = HandModel(response.best_grasp.hand_name, n_surface_points=surface_points)
+    grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
+    return model, model.config_from_grasp_set(grasps)
+
+
+def true_parts_note(response, cloud_points: np.ndarray, part_labels: np.ndarray) -> str:
+    """Say how the chosen grasp sits on the cloud's true parts (an example's ``part_labels``).
+
+    The selector's own contact and free-margin rules, on the truth instead of the network's parts.
+    """
+    from dexgrasp_hands.objects import estimate_normals
+    from dexgrasp_selector.selection import SelectionConfig, contact_regions, free_points_touched
+    model, config = _posed_hand(response)
+    hand = model.surface_cloud(config).points.numpy()
+    normals = estimate_normals(cloud_points)
+    rules = SelectionConfig()
+    contact = contact_regions(cloud_points, normals, hand, rules)[0]
+    task = response.affordance_map
+    hold = np.isin(part_labels, list(task.hold_labels))
+    free = np.isin(part_labels, list(task.free_labels))
+    touched = free_points_touched(cloud_points[free], hand, rules.free_margin_m, normals[free],
+                                  rules.aligned_gamma)[0]
+    labels, counts = np.unique(part_labels[contact], return_counts=True)
+    parts = ', '.join(f'{label} {n}' for label, n in zip(labels, counts))
+    return (f'on the true parts: {int(contact[hold].sum())} of {int(contact.sum())} contact points on hold '
+            f'parts ({parts or "none"}), {int(touched)} true free points within the margin')
+
+
 def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     """PNG: the task's hold (green) and free (red) regions beside the chosen grasp on them.
 
@@ -158,12 +191,7 @@ def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     """
     from dexgrasp_hands import render
     from dexgrasp_hands.cloud_msgs import cloud_to_fields
-    from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
-    from dexgrasp_hands.hand_model import HandModel
-    from dexgrasp_msgs.msg import GraspArray
-    model = HandModel(response.best_grasp.hand_name, n_surface_points=512)
-    grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
-    config = model.config_from_grasp_set(grasps)
+    model, config = _posed_hand(response)
     affordance = response.affordance_map
     fields = cloud_to_fields(affordance.cloud)
     map_points = np.stack([fields['x'], fields['y'], fields['z']], axis=-1)
@@ -230,7 +258,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     import rclpy
     cloud_path = args.cloud or example_cloud_path()
-    cloud_points = np.load(cloud_path)['points'].astype(np.float32)
+    example = np.load(cloud_path)
+    cloud_points = example['points'].astype(np.float32)
     graph = Graph.start(args.logs, single_view_args() if args.single_view else None)
     rclpy.init()
     node = rclpy.create_node('dexgrasp_run_graph')
@@ -243,6 +272,8 @@ def main(argv=None) -> int:
         response = plan_once(node, cloud_points, args.frame, args.affordance, args.hand, args.candidates,
                              args.seed, args.plan_timeout)
         print(describe(response))
+        if response.success and 'part_labels' in example and response.affordance_map.task:
+            print(true_parts_note(response, cloud_points, example['part_labels']))
         if response.success:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             render_plan(response, cloud_points, args.out)

@@ -288,7 +288,8 @@ class Planner:
                     raise SelectionError('the affordance map has no "hold" field (an affordance node older '
                                          'than task semantics?); set selection_mode to paper')
                 return select_task_grasp(points, normals, fields['hold'], fields.get('free'),
-                                         affordance_map.task_threshold, hand_points, config)
+                                         affordance_map.task_threshold, hand_points, config,
+                                         self.settings.viewpoint)
             return select_functional_grasp(points, normals, fields['score'], threshold, hand_points, config)
         except SelectionError as error:
             raise PlanError('select', str(error)) from error
@@ -537,11 +538,14 @@ def _free_note(selection) -> str:
         return (f'; keeps the free parts free, but NO candidate that does holds the hold parts: the chosen '
                 f'one has {int(selection.hold_contacts[best])} of '
                 f'{int(selection.contact_points[best])} contact points there (sample more candidates)')
+    unseen = (f'; {selection.unseen_free} free points guessed on the unseen side' if selection.unseen_free
+              else '')
     if selection.keeps_free:
-        return f'; keeps the free parts free ({selection.feasible} of {len(selection.contact_points)} do)'
+        return (f'; keeps the free parts free ({selection.feasible} of {len(selection.contact_points)} do'
+                f'{unseen})')
     touched = int(selection.free_touched[selection.best])
     return (f'; NO candidate keeps the free parts free: best compromise touches {touched} free points '
-            '(sample more candidates)')
+            f'(sample more candidates{unseen})')
 
 
 def _fields_on(points: np.ndarray, affordance_map) -> dict:

@@ -14,10 +14,16 @@
   ``free_check: distance``, it did, and every body grasp of a mug failed "pour"); among those with
   contact on the hold region, the smallest Chamfer distance from contact region to hold region wins. When
   no candidate keeps the free parts free, the best compromise (fewest free points touched) wins and the
-  selection says so. ``min_hold_fraction`` (default 0: one contact point is enough) can demand that a share
-  of the contact lie on the hold region, as the functional judge does (half); measured on 340 cases it
-  changed 22 choices for 7 successes gained and 5 lost (the Chamfer term already prefers grasps on the
-  hold region), so it is off.
+  selection says so. Free parts come in two grades (``select_task_grasp``): *surely free* (a free label is
+  the point's arg-max) must be kept free; *maybe free* (a free label is a close second, ``free_threshold``)
+  is kept free when some candidate can: the network under-covers free parts (a rim or spout is often its
+  second choice), most of all on single views, and demanding both grades outright leaves nothing to hold
+  where a free label is a close second everywhere (the shipped example mug). On a single view
+  (``viewpoint``) the free parts of the unseen side are guessed by mirroring the seen side
+  (``dexgrasp_hands.objects.mirrored_unseen_side``) and kept free too. ``min_hold_fraction`` (default 0:
+  one contact point is enough) can demand that a share of the contact lie on the hold region, as the
+  functional judge does (half); measured on 340 cases it changed 22 choices for 7 successes gained and 5
+  lost (the Chamfer term already prefers grasps on the hold region), so it is off.
 * ``paper`` mode: the paper's rule (Sec. 3.4), the valid grasp whose contact region has the smallest
   Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
   the named region: for "pour" that is the spout.
@@ -27,12 +33,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from dexgrasp_hands.objects import mirrored_unseen_side
+
 SELECTION_MODES = ('task', 'paper')
 FREE_CHECKS = ('aligned', 'distance')
 # When no point has a hold label as its arg-max (a small handle the network calls wrap_grasp), the hold region
 # falls back to the points whose best hold label is at least half as likely as their winner; the selection
 # says so (``Selection.hold_relaxed``) instead of refusing.
 RELAXED_HOLD_THRESHOLD = 0.5
+# A single view's unseen side is guessed by mirroring the seen side (dexgrasp_hands.objects); a mirrored
+# copy within this of a seen point lies on a side the camera saw, and is dropped.
+UNSEEN_GAP_M = 0.01
 
 
 class SelectionError(ValueError):
@@ -50,11 +61,14 @@ class SelectionConfig:
     free_margin_m: float = 0.015      # a hand point this close to a free part blocks it
     free_check: str = 'aligned'       # 'aligned': margin in aligned distance (in front of the part), or plain
     min_hold_fraction: float = 0.0    # task mode: share of a grasp's contact that must be on hold parts
+    free_threshold: float = 0.3       # task mode: maybe free from this free score (surely: task_threshold)
 
     def __post_init__(self):
         """Refuse an unknown mode or free check, a share outside [0, 1] or a negative margin at once."""
         if self.free_margin_m < 0.0:
             raise ValueError(f'free_margin_m {self.free_margin_m}; expected >= 0')
+        if not 0.0 < self.free_threshold <= 1.0:
+            raise ValueError(f'free_threshold {self.free_threshold}; expected a score in (0, 1]')
         if not 0.0 <= self.min_hold_fraction <= 1.0:
             raise ValueError(f'min_hold_fraction {self.min_hold_fraction}; expected a share in [0, 1]')
         if self.mode not in SELECTION_MODES:
@@ -78,6 +92,8 @@ class Selection:
     mode: str = 'paper'
     hold_relaxed: bool = False        # task mode: the hold region is the relaxed one (no hold arg-max point)
     holds: np.ndarray = None          # (K,) bool, enough of the contact on the hold region (task mode)
+    unseen_free: int = 0              # task mode, single view: guessed free points on the unseen side
+    keeps_maybe_free: np.ndarray = None  # (K,) task mode: also feasible for the maybe-free parts
 
     @property
     def best(self) -> int:
@@ -197,33 +213,101 @@ def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarra
 
 def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hold_scores: np.ndarray,
                       free_scores: np.ndarray, region_threshold: float, hand_points: np.ndarray,
-                      config: SelectionConfig = SelectionConfig()) -> Selection:
+                      config: SelectionConfig = SelectionConfig(), viewpoint=None) -> Selection:
     """Task rule: hold the hold parts, keep the free parts free; Chamfer to the hold region breaks ties.
 
-    The hold (free) region is ``hold_scores (free_scores) >= region_threshold`` (the map's
-    ``task_threshold``). Order: grasps that keep every free part free and touch the hold region, by
-    Chamfer distance; then the rest by (free points touched, Chamfer distance), so the first is the best
-    compromise when no grasp is feasible (``Selection.keeps_free`` tells). A grasp holds the hold region
-    when at least one contact point and ``config.min_hold_fraction`` of them are on it.
+    Free parts come in two grades: *surely free*, ``free_scores >= region_threshold`` (a free label is the
+    point's most likely one; the map's ``task_threshold``), and *maybe free*, ``free_scores >=
+    config.free_threshold`` (a free label is a close second). The hold region is ``hold_scores >=
+    region_threshold`` less the free points of the grade at hand. Order: grasps feasible for the maybe-free
+    grade (they hold its hold region and touch no maybe-free point) by Chamfer distance to its hold region;
+    then those feasible for the surely-free grade, by Chamfer distance; then the rest by (surely free points
+    touched, Chamfer distance), so the first is the best compromise when no grasp is feasible
+    (``Selection.keeps_free`` tells). A grasp holds a hold region when at least one contact point and
+    ``config.min_hold_fraction`` of them are on it. The grades matter because the network often ranks a
+    free part second where it is truly free (a rim, the far side of a spout): keeping those free too gained
+    on the functional benchmark, while demanding it outright left nothing to hold on a mug whose whole
+    wall is a close second for ``contain``.
+
+    ``viewpoint`` (a single view's camera in the cloud's frame) adds the free parts of a guessed unseen
+    side, the seen side mirrored about the object's middle: most failures on single views were fingers on
+    a spout or rim the camera did not see. The guess only ever forbids, it never counts as held.
     """
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
-    free_mask = np.zeros(len(object_points), dtype=bool) if free_scores is None else \
-        np.asarray(free_scores) >= region_threshold
+    free_scores = np.zeros(len(object_points)) if free_scores is None else np.asarray(free_scores)
+    masks = contact_regions(object_points, object_normals, hand_points, config)
+    counts = masks.sum(axis=1)
+    sure = _task_grade(object_points, object_normals, hold_scores, free_scores >= region_threshold,
+                       region_threshold, masks, hand_points, config, viewpoint)
+    if sure is None:
+        raise SelectionError('the hold region is empty: no point scores a hold label')
+    maybe = sure if config.free_threshold >= region_threshold else _task_grade(
+        object_points, object_normals, hold_scores, free_scores >= config.free_threshold, region_threshold,
+        masks, hand_points, config, viewpoint)
+    keeps_maybe = sure.feasible & (maybe.feasible if maybe is not None else False)
+    chamfer = np.where(keeps_maybe, maybe.chamfer if maybe is not None else np.inf, sure.chamfer)
+    with_contact = np.flatnonzero(counts >= config.min_contact_points)
+    if len(with_contact) == 0:
+        raise SelectionError(f'none of the {len(hand_points)} valid grasps touches the object: no object '
+                             f'point within {config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
+    keys = np.lexsort((chamfer[with_contact], sure.touched[with_contact], ~keeps_maybe[with_contact],
+                       ~sure.feasible[with_contact]))
+    return Selection(with_contact[keys], chamfer, counts, masks, sure.hold_mask, sure.hold_contacts,
+                     sure.touched, sure.free_mask, 'task', sure.relaxed, sure.holds, sure.unseen_free,
+                     keeps_maybe)
+
+
+@dataclass
+class _Grade:
+    """One grade of free parts: its regions and, per grasp, what it holds and touches."""
+
+    free_mask: np.ndarray       # (N,) the free region
+    hold_mask: np.ndarray       # (N,) the hold region, free points taken out
+    relaxed: bool               # the hold region is the relaxed one
+    chamfer: np.ndarray         # (K,) Chamfer distance from contact to hold region, inf without contact
+    hold_contacts: np.ndarray   # (K,) contact points on the hold region
+    holds: np.ndarray           # (K,) bool, enough contact on the hold region
+    touched: np.ndarray         # (K,) free points within the margin of the hand
+    unseen_free: int            # free points guessed on the unseen side
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """(K,) bool: holds the hold region and touches no free point."""
+        return self.holds & (self.touched == 0)
+
+
+def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, hand_points, config,
+                viewpoint) -> '_Grade | None':
+    """Return the hold region, contact on it and free points touched for one free region (None: no hold)."""
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
     hold_scores = np.where(free_mask, 0.0, hold_scores)
     relaxed = not (hold_scores >= region_threshold).any()
-    hold_threshold = RELAXED_HOLD_THRESHOLD if relaxed else region_threshold
-    hold_mask = affordance_region(hold_scores, hold_threshold, 'hold')
-    masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
-                                                                 hold_mask, config)
+    hold_mask = hold_scores >= (RELAXED_HOLD_THRESHOLD if relaxed else region_threshold)
+    if not hold_mask.any():
+        return None
+    counts = masks.sum(axis=1)
+    target = points[hold_mask]
+    tree = cKDTree(target)
+    chamfer = np.full(len(masks), np.inf)
+    for k in np.flatnonzero(counts >= config.min_contact_points):
+        chamfer[k] = chamfer_distance_m2(points[masks[k]], target, tree)
     hold_contacts = (masks & hold_mask).sum(axis=1)
     holds = (hold_contacts >= 1) & (hold_contacts >= config.min_hold_fraction * counts)
-    free_normals = np.asarray(object_normals)[free_mask] if config.free_check == 'aligned' else None
-    touched = free_points_touched(object_points[free_mask], hand_points, config.free_margin_m, free_normals,
+    free_points, free_normals = _free_region(points, normals, free_mask, viewpoint)
+    aligned_normals = free_normals if config.free_check == 'aligned' else None
+    touched = free_points_touched(free_points, hand_points, config.free_margin_m, aligned_normals,
                                   config.aligned_gamma)
-    infeasible = ((touched > 0) | ~holds).astype(np.int64)
-    keys = np.lexsort((chamfer[with_contact], touched[with_contact], infeasible[with_contact]))
-    order = with_contact[keys]
-    return Selection(order, chamfer, counts, masks, hold_mask, hold_contacts, touched, free_mask, 'task',
-                     relaxed, holds)
+    return _Grade(free_mask, hold_mask, relaxed, chamfer, hold_contacts, holds, touched,
+                  len(free_points) - int(free_mask.sum()))
+
+
+def _free_region(points, normals, free_mask, viewpoint) -> tuple:
+    """Return (points, normals) of the free region: the seen ones, and on a single view the guessed unseen."""
+    points, normals = np.asarray(points), np.asarray(normals)
+    if viewpoint is None or not free_mask.any():
+        return points[free_mask], normals[free_mask]
+    unseen, unseen_normals, source = mirrored_unseen_side(points, normals, viewpoint, UNSEEN_GAP_M)
+    guessed = free_mask[source]
+    return (np.concatenate([points[free_mask], unseen[guessed]]),
+            np.concatenate([normals[free_mask], unseen_normals[guessed]]))

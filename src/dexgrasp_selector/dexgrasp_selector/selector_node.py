@@ -75,14 +75,20 @@ PARAMETERS = {
         "'task': hold the task's hold parts and keep its free parts free (pour: handle or body, spout and "
         "rim free); 'paper': the paper's rule, contact nearest the text's own region (pour: on the spout)"),
         additional_constraints=f'one of {SELECTION_MODES}')),
-    'free_margin_m': (0.015, _float('task mode: a hand point this close to a free part blocks it', 0.0, 0.1)),
+    'free_margin_m': (SelectionConfig.free_margin_m,
+                      _float('task mode: a hand point this close to a free part blocks it', 0.0, 0.1)),
+    'free_threshold': (SelectionConfig.free_threshold, _float(
+        "task mode: a point is maybe free when its free score (its best free label's probability over its "
+        "most likely label's) is at least this, surely free when a free label is its most likely; grasps "
+        'that keep the maybe-free points free too come first; 1: surely free points only', 0.01, 1.0)),
     'free_check': ('aligned', ParameterDescriptor(description=(
         "task mode: 'aligned': the margin is in aligned distance, so only a hand point in front of a free "
         "part blocks it (a finger on a mug's outer wall leaves the inside free); 'distance': plain distance"),
         additional_constraints=f'one of {FREE_CHECKS}')),
     'single_view': (False, ParameterDescriptor(description=(
         'the cloud is one depth view in its camera frame: the frame origin is the viewpoint, and the '
-        "cloud's normals are turned towards it (else towards the free side of each surface)"))),
+        "cloud's normals are turned towards it (else towards the free side of each surface), and task mode "
+        "also keeps free the free parts of the unseen side, guessed by mirroring the seen side"))),
     'validation': ('best_first', ParameterDescriptor(description=(
         "'best_first': rank the sampled grasps by the selection rule, validate them in that order "
         "validate_batch at a time and stop at the first best_first_k valid ones; 'all': validate every "
@@ -184,7 +190,7 @@ class SelectorNode(Node):
             affordance_threshold=value('affordance_threshold'),
             selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m'),
                                       mode=value('selection_mode'), free_margin_m=value('free_margin_m'),
-                                      free_check=value('free_check')),
+                                      free_check=value('free_check'), free_threshold=value('free_threshold')),
             viewpoint=(0.0, 0.0, 0.0) if value('single_view') else None,
             validation=value('validation'), validate_batch=value('validate_batch'),
             best_first_k=value('best_first_k'), max_validated=value('max_validated'))
