@@ -229,6 +229,8 @@ def test_on_a_single_view_the_unseen_side_of_a_free_part_is_kept_free(sphere_clo
     assert guessed.best == 1 and guessed.feasible == 1
     # The guess forbids, it never holds: the hold contacts are those on the seen cloud.
     assert list(guessed.hold_contacts) == list(seen_only.hold_contacts)
+    with pytest.raises(SelectionError, match='single view: the viewpoint lies at the cloud'):
+        select_task_grasp(points, normals, hold, free, 0.5, hands, viewpoint=points.mean(axis=0))
 
 
 def test_grasps_that_also_keep_the_maybe_free_parts_free_come_first(sphere_cloud):

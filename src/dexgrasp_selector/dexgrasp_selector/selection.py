@@ -238,13 +238,14 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     free_scores = np.zeros(len(object_points)) if free_scores is None else np.asarray(free_scores)
     masks = contact_regions(object_points, object_normals, hand_points, config)
     counts = masks.sum(axis=1)
+    unseen = None if viewpoint is None else _unseen_side(object_points, object_normals, viewpoint)
     sure = _task_grade(object_points, object_normals, hold_scores, free_scores >= region_threshold,
-                       region_threshold, masks, hand_points, config, viewpoint)
+                       region_threshold, masks, hand_points, config, unseen)
     if sure is None:
         raise SelectionError('the hold region is empty: no point scores a hold label')
     maybe = sure if config.free_threshold >= region_threshold else _task_grade(
         object_points, object_normals, hold_scores, free_scores >= config.free_threshold, region_threshold,
-        masks, hand_points, config, viewpoint)
+        masks, hand_points, config, unseen)
     keeps_maybe = sure.feasible & (maybe.feasible if maybe is not None else False)
     chamfer = np.where(keeps_maybe, maybe.chamfer if maybe is not None else np.inf, sure.chamfer)
     with_contact = np.flatnonzero(counts >= config.min_contact_points)
@@ -278,7 +279,7 @@ class _Grade:
 
 
 def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, hand_points, config,
-                viewpoint) -> '_Grade | None':
+                unseen) -> '_Grade | None':
     """Return the hold region, contact on it and free points touched for one free region (None: no hold)."""
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
     hold_scores = np.where(free_mask, 0.0, hold_scores)
@@ -294,7 +295,7 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
         chamfer[k] = chamfer_distance_m2(points[masks[k]], target, tree)
     hold_contacts = (masks & hold_mask).sum(axis=1)
     holds = (hold_contacts >= 1) & (hold_contacts >= config.min_hold_fraction * counts)
-    free_points, free_normals = _free_region(points, normals, free_mask, viewpoint)
+    free_points, free_normals = _free_region(points, normals, free_mask, unseen)
     aligned_normals = free_normals if config.free_check == 'aligned' else None
     touched = free_points_touched(free_points, hand_points, config.free_margin_m, aligned_normals,
                                   config.aligned_gamma)
@@ -302,12 +303,23 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
                   len(free_points) - int(free_mask.sum()))
 
 
-def _free_region(points, normals, free_mask, viewpoint) -> tuple:
-    """Return (points, normals) of the free region: the seen ones, and on a single view the guessed unseen."""
+def _unseen_side(points, normals, viewpoint) -> tuple:
+    """Return ``mirrored_unseen_side`` of a single view; SelectionError when no camera can be there."""
+    try:
+        return mirrored_unseen_side(points, normals, viewpoint, UNSEEN_GAP_M)
+    except ValueError as error:
+        raise SelectionError(f'single view: {error} (is single_view right for this cloud?)') from error
+
+
+def _free_region(points, normals, free_mask, unseen) -> tuple:
+    """Return (points, normals) of the free region: the seen ones and, on a single view, the guessed ones.
+
+    ``unseen`` is ``mirrored_unseen_side``'s (points, normals, source), None for a full cloud.
+    """
     points, normals = np.asarray(points), np.asarray(normals)
-    if viewpoint is None or not free_mask.any():
+    if unseen is None:
         return points[free_mask], normals[free_mask]
-    unseen, unseen_normals, source = mirrored_unseen_side(points, normals, viewpoint, UNSEEN_GAP_M)
+    mirrored, mirrored_normals, source = unseen
     guessed = free_mask[source]
-    return (np.concatenate([points[free_mask], unseen[guessed]]),
-            np.concatenate([normals[free_mask], unseen_normals[guessed]]))
+    return (np.concatenate([points[free_mask], mirrored[guessed]]),
+            np.concatenate([normals[free_mask], mirrored_normals[guessed]]))
