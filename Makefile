@@ -3,7 +3,7 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 
-.PHONY: bootstrap test run hands clean
+.PHONY: bootstrap test run run-single-view hands clean
 
 bootstrap:
 	bash scripts/bootstrap.sh
@@ -16,6 +16,12 @@ test: bootstrap
 run: bootstrap
 	$(ENV) && mkdir -p out && scripts/ros2run dexgrasp_selector run_graph --affordance pour --hand allegro \
 		--out out/plan.png --logs out/graph_logs
+
+# The same request on one depth-camera view of the mug, in the camera's optical frame (out/plan_single_view.png).
+run-single-view: bootstrap
+	$(ENV) && mkdir -p out && scripts/ros2run dexgrasp_selector run_graph --affordance pour --hand allegro \
+		--single-view --cloud src/dexgrasp_selector/examples/mug_single_view.npz --frame camera_optical_frame \
+		--out out/plan_single_view.png --logs out/graph_logs_single_view
 
 # The five hands with their labelled point clouds (out/hands.png).
 hands: bootstrap

@@ -1,4 +1,4 @@
-"""Regenerate the shipped example inputs: the procedural mug cloud and the example rosbag2 bag.
+"""Regenerate the shipped example inputs: the procedural mug cloud, one camera view of it, the example bag.
 
 Run in the workspace environment (source scripts/env.sh):  python scripts/make_example_inputs.py
 """
@@ -7,21 +7,26 @@ import shutil
 
 import fpsample
 import numpy as np
+from scipy.spatial import cKDTree
+import trimesh
 
-from dexgrasp_affordance.data.dataset import procedural_object
+from dexgrasp_affordance.data.dataset import DENSE_POINTS, procedural_object
+from dexgrasp_affordance.data.procedural import make_object
+from dexgrasp_affordance.data.shapes import sample_parts
 from dexgrasp_affordance.labels import SEEN_LABELS
+from dexgrasp_hands.camera import DepthNoise, look_at, orbit_eye, PinholeIntrinsics, render_depth_view
 from dexgrasp_selector.bags import example_records, write_bag
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'src' / 'dexgrasp_selector' / 'examples'
 SEED = [2026, 7, 0]
+CAMERA = dict(azimuth_deg=35.0, elevation_deg=35.0, distance_m=0.4)   # a robot's head camera, above and aside
 
 
 def main():
-    """Write examples/mug.npz (2048 FPS points, metres, centred) and examples/inputs_bag/."""
+    """Write examples/mug.npz (2048 FPS points, metres, centred), mug_single_view.npz and inputs_bag/."""
     points, labels = procedural_object('mug', SEED)
-    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), 2048, h=7)
-    cloud = points[index].astype(np.float32)
-    cloud -= (cloud.max(axis=0) + cloud.min(axis=0)) / 2
+    index, centre = _shipped_index(points)
+    cloud = (points[index] - centre).astype(np.float32)
     part_labels = np.array(SEEN_LABELS)[labels[index]]
     np.savez_compressed(EXAMPLES / 'mug.npz', points=cloud, part_labels=part_labels,
                         description=f'procedural mug (dexgrasp_affordance generator, family mug, '
@@ -29,7 +34,37 @@ def main():
     bag = EXAMPLES / 'inputs_bag'
     shutil.rmtree(bag, ignore_errors=True)
     write_bag(bag, example_records(cloud))
-    print(f'wrote {EXAMPLES / "mug.npz"} and {bag}')
+    write_single_view()
+    print(f'wrote {EXAMPLES / "mug.npz"}, {EXAMPLES / "mug_single_view.npz"} and {bag}')
+
+
+def _shipped_index(points: np.ndarray) -> tuple:
+    """(2048 FPS indices, their bounding box's centre) of the mug's dense surface points."""
+    index = fpsample.bucket_fps_kdline_sampling(points.astype(np.float32), 2048, h=7)
+    cloud = points[index].astype(np.float32)
+    return index, (cloud.max(axis=0) + cloud.min(axis=0)) / 2
+
+
+def write_single_view(path: Path = EXAMPLES / 'mug_single_view.npz') -> None:
+    """Write ``path`` (examples/mug_single_view.npz): the shipped mug seen by one noisy depth camera.
+
+    The points are in the camera's optical frame (the camera at the origin, as ``single_view: true``
+    expects), ``part_labels`` are the true parts (nearest dense surface point), ``camera_pose`` places the
+    camera in the frame of ``mug.npz``.
+    """
+    rng = np.random.default_rng(SEED)          # the draws of procedural_object('mug', SEED), mesh kept
+    parts = make_object('mug', rng)
+    points, labels = sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS)
+    _, centre = _shipped_index(points)
+    mesh = trimesh.util.concatenate([part for part, _ in parts])
+    mesh.apply_translation(-centre)
+    view = render_depth_view(mesh, look_at(orbit_eye(**CAMERA)), PinholeIntrinsics(), DepthNoise(), seed=0)
+    seen = cKDTree(points - centre).query(view.points('object'))[1]
+    np.savez_compressed(path, points=view.points('camera').astype(np.float32),
+                        part_labels=np.array(SEEN_LABELS)[labels[seen]], camera_pose=view.camera_pose,
+                        description=f'the shipped mug (seed {SEED}) seen by one depth camera '
+                                    f'({CAMERA}, dexgrasp_hands.camera defaults), points in the camera\'s '
+                                    'optical frame, metres')
 
 
 if __name__ == '__main__':

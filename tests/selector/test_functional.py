@@ -1,4 +1,6 @@
 """The functional benchmark's judge, objects and summaries (no physics: the judge is pure geometry)."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -123,3 +125,27 @@ def test_a_kettle_body_is_held_for_pour_and_its_spout_kept_free():
     on_body = judge(kettle, tasks['pour'], (kettle.points[away] + 0.003 * kettle.normals[away])[None],
                     np.array([True]))[0]
     assert on_body.success and on_body.free_contacts == 0
+
+
+def test_the_single_view_example_is_one_camera_view_of_the_shipped_mug_and_regenerates(tmp_path):
+    import importlib.util
+    from dexgrasp_selector.graph import example_cloud_path
+    script = Path(__file__).resolve().parents[2] / 'scripts' / 'make_example_inputs.py'
+    spec = importlib.util.spec_from_file_location('make_example_inputs', script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.write_single_view(tmp_path / 'view.npz')
+    shipped = np.load(example_cloud_path().parent / 'mug_single_view.npz')
+    fresh = np.load(tmp_path / 'view.npz')
+    # Regenerated: the same view up to the ray caster's float rounding (a pixel at a limit may flip).
+    assert abs(len(fresh['points']) - len(shipped['points'])) <= 0.01 * len(shipped['points'])
+    distance, nearest = cKDTree(fresh['points']).query(shipped['points'])
+    assert np.quantile(distance, 0.99) < 1e-4
+    assert (fresh['part_labels'][nearest] == shipped['part_labels']).mean() > 0.99
+    # In the camera's optical frame: every point in front of the camera; back in the mug's frame, every
+    # point lies on the shipped mug's surface (its 2048 points are a few mm apart).
+    assert (shipped['points'][:, 2] > 0.2).all()
+    pose = shipped['camera_pose']
+    in_mug = shipped['points'] @ pose[:3, :3].T + pose[:3, 3]
+    mug = np.load(example_cloud_path())['points']
+    assert np.median(cKDTree(mug).query(in_mug)[0]) < 0.004

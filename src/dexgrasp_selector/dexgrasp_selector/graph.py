@@ -161,16 +161,17 @@ def _posed_hand(response, surface_points: int = 512) -> tuple:
     return model, model.config_from_grasp_set(grasps)
 
 
-def true_parts_note(response, cloud_points: np.ndarray, part_labels: np.ndarray) -> str:
+def true_parts_note(response, cloud_points: np.ndarray, part_labels: np.ndarray, viewpoint=None) -> str:
     """Say how the chosen grasp sits on the cloud's true parts (an example's ``part_labels``).
 
-    The selector's own contact and free-margin rules, on the truth instead of the network's parts.
+    The selector's own contact and free-margin rules, on the truth instead of the network's parts;
+    ``viewpoint``: the camera of a single view (its normals face it, as the selector's do).
     """
     from dexgrasp_hands.objects import estimate_normals
     from dexgrasp_selector.selection import SelectionConfig, contact_regions, free_points_touched
     model, config = _posed_hand(response)
     hand = model.surface_cloud(config).points.numpy()
-    normals = estimate_normals(cloud_points)
+    normals = estimate_normals(cloud_points, viewpoint=viewpoint)
     rules = SelectionConfig()
     contact = contact_regions(cloud_points, normals, hand, rules)[0]
     task = response.affordance_map
@@ -273,7 +274,8 @@ def main(argv=None) -> int:
                              args.seed, args.plan_timeout)
         print(describe(response))
         if response.success and 'part_labels' in example and response.affordance_map.task:
-            print(true_parts_note(response, cloud_points, example['part_labels']))
+            viewpoint = (0.0, 0.0, 0.0) if args.single_view else None
+            print(true_parts_note(response, cloud_points, example['part_labels'], viewpoint))
         if response.success:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             render_plan(response, cloud_points, args.out)
