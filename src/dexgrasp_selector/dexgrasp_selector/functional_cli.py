@@ -55,7 +55,8 @@ def parse_args(argv=None):
     ablation.add_argument('--free-margin-m', type=float, default=Ablation.free_margin_m,
                           help="the task rule's margin around free parts, m")
     ablation.add_argument('--free-threshold', type=float, default=Ablation.free_threshold,
-                          help="the task rule's free region: free score at least this")
+                          help="the task rule's maybe-free grade: free score at least this (0.99: the "
+                               "surely free parts only, the rule before)")
     ablation.add_argument('--unseen', choices=ABLATION_CHOICES['unseen'], default=Ablation.unseen,
                           help="single views: keep the mirrored guess of the unseen side's free parts free "
                                "(the selector's default) or judge by what is seen only")

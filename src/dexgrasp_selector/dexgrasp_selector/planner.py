@@ -541,8 +541,9 @@ def _free_note(selection) -> str:
     unseen = (f'; {selection.unseen_free} free points guessed on the unseen side' if selection.unseen_free
               else '')
     if selection.keeps_free:
-        return (f'; keeps the free parts free ({selection.feasible} of {len(selection.contact_points)} do'
-                f'{unseen})')
+        maybe = selection.keeps_maybe_free is not None and bool(selection.keeps_maybe_free[best])
+        return (f'; keeps the free parts free{", the maybe-free ones too" if maybe else ""} '
+                f'({selection.feasible} of {len(selection.contact_points)} do{unseen})')
     touched = int(selection.free_touched[selection.best])
     return (f'; NO candidate keeps the free parts free: best compromise touches {touched} free points '
             f'(sample more candidates{unseen})')
