@@ -55,7 +55,9 @@ def write_single_view(path: Path = EXAMPLES / 'mug_single_view.npz') -> None:
     rng = np.random.default_rng(SEED)          # the draws of procedural_object('mug', SEED), mesh kept
     parts = make_object('mug', rng)
     points, labels = sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS)
-    _, centre = _shipped_index(points)
+    # mug.npz is centred on its FPS points' bounding box, and FPS starts at a random point: the dense
+    # surface's bounding box is the same centre within a fraction of a millimetre, and always the same.
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
     mesh = trimesh.util.concatenate([part for part, _ in parts])
     mesh.apply_translation(-centre)
     view = render_depth_view(mesh, look_at(orbit_eye(**CAMERA)), PinholeIntrinsics(), DepthNoise(), seed=0)

@@ -140,7 +140,7 @@ def test_the_single_view_example_is_one_camera_view_of_the_shipped_mug_and_regen
     # Regenerated: the same view up to the ray caster's float rounding (a pixel at a limit may flip).
     assert abs(len(fresh['points']) - len(shipped['points'])) <= 0.01 * len(shipped['points'])
     distance, nearest = cKDTree(fresh['points']).query(shipped['points'])
-    assert np.quantile(distance, 0.99) < 1e-4
+    assert np.median(distance) < 1e-5 and np.quantile(distance, 0.99) < 1e-3
     assert (fresh['part_labels'][nearest] == shipped['part_labels']).mean() > 0.99
     # In the camera's optical frame: every point in front of the camera; back in the mug's frame, every
     # point lies on the shipped mug's surface (its 2048 points are a few mm apart).
