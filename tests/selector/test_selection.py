@@ -251,3 +251,12 @@ def test_grasps_that_also_keep_the_maybe_free_parts_free_come_first(sphere_cloud
     assert not fallback.keeps_maybe_free.any() and fallback.best == 0
     with pytest.raises(ValueError, match='free_threshold'):
         SelectionConfig(free_threshold=0.0)
+
+
+def test_the_plan_message_tells_a_task_without_free_parts_from_a_cloud_with_none_found(sphere_cloud):
+    from dexgrasp_selector.planner import _free_note
+    hold, _, on_hold, _, _ = _task_fixture(sphere_cloud)
+    nothing_free = select_task_grasp(sphere_cloud.points, sphere_cloud.normals, hold, None, 0.5,
+                                     np.stack([on_hold]))
+    assert _free_note(nothing_free, False) == '; the task keeps nothing free'
+    assert 'no point of the cloud has a free label as its most likely label' in _free_note(nothing_free, True)

@@ -344,7 +344,7 @@ class Planner:
                    f'distance to the {"hold" if selection.mode == "task" else "affordance"} region '
                    f'{best.quality.affordance_distance_m * 1000:.1f} mm')
         if selection.mode == 'task':
-            message += _free_note(selection)
+            message += _free_note(selection, bool(affordance_map.free_labels))
         return PlanResult(best, ranked, affordance_map, {}, message,
                           points[selection.contact_masks[selection.best]])
 
@@ -527,12 +527,16 @@ def _understood(affordance_map, mode: str) -> str:
     return f'affordance {affordance_map.label!r}'
 
 
-def _free_note(selection) -> str:
+def _free_note(selection, task_keeps_parts_free: bool) -> str:
     if selection.hold_relaxed:
+        relaxed = replace(selection, hold_relaxed=False)
         return ('; no point has a hold label as its most likely label, so the hold region is the points '
-                'where one is at least half as likely' + _free_note(replace(selection, hold_relaxed=False)))
-    if not selection.free_mask.any():
+                'where one is at least half as likely' + _free_note(relaxed, task_keeps_parts_free))
+    if not task_keeps_parts_free:
         return '; the task keeps nothing free'
+    if not selection.free_mask.any():
+        return ('; the task keeps parts free, but no point of the cloud has a free label as its most likely '
+                'label: nothing is surely free')
     best = selection.best
     if selection.keeps_free and not selection.holds[best]:
         return (f'; keeps the free parts free, but NO candidate that does holds the hold parts: the chosen '
