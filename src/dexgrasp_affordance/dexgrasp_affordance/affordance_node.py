@@ -16,7 +16,7 @@ the process with one line naming it (``dexgrasp_hands.ros_node``).
 import sys
 import threading
 
-from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz
+from dexgrasp_hands.cloud_msgs import CloudCheck, CloudError, cloud_to_xyz, viewpoint_of
 from dexgrasp_hands.ros_node import CLOUD_TOPIC, RESULT_QOS, run_node, StartupParameterError, STATUS_TOPIC
 from dexgrasp_msgs.msg import AffordanceMap
 from dexgrasp_msgs.srv import SegmentAffordance
@@ -159,7 +159,7 @@ class AffordanceNode(Node):
             task = self._check_text(text)
             threshold = float(self.get_parameter('threshold').value)
             mode = self.get_parameter('text_mode').value
-            viewpoint = (0.0, 0.0, 0.0) if self.get_parameter('single_view').value else None
+            viewpoint = viewpoint_of(self.get_parameter('single_view').value)
             result = self.segmenter.segment_task(points, text, threshold, mode, task, viewpoint=viewpoint)
         message = task_map_message(result, points, cloud.header, text)
         note = (f'{task.describe()}; {int(result.hold_region.sum())} hold and '

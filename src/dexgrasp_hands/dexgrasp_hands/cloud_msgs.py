@@ -45,6 +45,11 @@ _COORDINATE_TYPES = (PointField.FLOAT32, PointField.FLOAT64)
 DOWNSAMPLE_SEED = 0
 
 
+def viewpoint_of(single_view: bool):
+    """Return a cloud's viewpoint: its frame's origin for one depth view in its camera frame, else None."""
+    return (0.0, 0.0, 0.0) if single_view else None
+
+
 class CloudError(ValueError):
     """A point cloud that a node cannot use; the message says what is wrong."""
 

@@ -26,7 +26,7 @@ from std_msgs.msg import String
 import torch
 import trimesh
 
-from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError
+from dexgrasp_hands.cloud_msgs import cloud_to_xyz, CloudCheck, CloudError, viewpoint_of
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg, GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from dexgrasp_hands.ros_node import (
@@ -212,7 +212,7 @@ class PhysicsNode(Node):
                 raise BadRequest(f'cloud is in frame {cloud_msg.header.frame_id!r}, grasps in {frame_id!r}; '
                                  'send both in the same frame')
             points = cloud_to_xyz(cloud_msg, CloudCheck())
-        viewpoint = (0.0, 0.0, 0.0) if self.get_parameter('single_view').value else None
+        viewpoint = viewpoint_of(self.get_parameter('single_view').value)
         return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points,
                                               viewpoint=viewpoint)
 

@@ -258,6 +258,7 @@ def main(argv=None) -> int:
     """Start the graph, plan once, print and draw the result, stop the graph."""
     args = parse_args(argv)
     import rclpy
+    from dexgrasp_hands.cloud_msgs import viewpoint_of
     cloud_path = args.cloud or example_cloud_path()
     example = np.load(cloud_path)
     cloud_points = example['points'].astype(np.float32)
@@ -274,8 +275,8 @@ def main(argv=None) -> int:
                              args.seed, args.plan_timeout)
         print(describe(response))
         if response.success and 'part_labels' in example and response.affordance_map.task:
-            viewpoint = (0.0, 0.0, 0.0) if args.single_view else None
-            print(true_parts_note(response, cloud_points, example['part_labels'], viewpoint))
+            print(true_parts_note(response, cloud_points, example['part_labels'],
+                                  viewpoint_of(args.single_view)))
         if response.success:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             render_plan(response, cloud_points, args.out)

@@ -185,16 +185,27 @@ def _contacts_and_chamfer(object_points, object_normals, hand_points, target_mas
         raise SelectionError('no physically valid grasp to choose from')
     masks = contact_regions(object_points, object_normals, hand_points, config)
     counts = masks.sum(axis=1)
-    target = object_points[target_mask]
+    chamfer = _chamfer_to(object_points, masks, counts, target_mask, config)
+    return masks, counts, chamfer, _touching(counts, config)
+
+
+def _chamfer_to(points, masks, counts, target_mask, config) -> np.ndarray:
+    """Return (K,) the Chamfer distance from each contact region to the target (inf: too little contact)."""
+    target = points[target_mask]
     tree = cKDTree(target)
     chamfer = np.full(len(masks), np.inf)
     for k in np.flatnonzero(counts >= config.min_contact_points):
-        chamfer[k] = chamfer_distance_m2(object_points[masks[k]], target, tree)
-    with_contact = np.flatnonzero(np.isfinite(chamfer))
-    if len(with_contact) == 0:
-        raise SelectionError(f'none of the {len(hand_points)} valid grasps touches the object: no object '
+        chamfer[k] = chamfer_distance_m2(points[masks[k]], target, tree)
+    return chamfer
+
+
+def _touching(counts, config) -> np.ndarray:
+    """Return the indices of the grasps with enough contact; SelectionError when none has."""
+    touching = np.flatnonzero(counts >= config.min_contact_points)
+    if len(touching) == 0:
+        raise SelectionError(f'none of the {len(counts)} valid grasps touches the object: no object '
                              f'point within {config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
-    return masks, counts, chamfer, with_contact
+    return touching
 
 
 def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarray,
@@ -240,18 +251,15 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     counts = masks.sum(axis=1)
     unseen = None if viewpoint is None else _unseen_side(object_points, object_normals, viewpoint)
     sure = _task_grade(object_points, object_normals, hold_scores, free_scores >= region_threshold,
-                       region_threshold, masks, hand_points, config, unseen)
+                       region_threshold, masks, counts, hand_points, config, unseen)
     if sure is None:
         raise SelectionError('the hold region is empty: no point scores a hold label')
     maybe = sure if config.free_threshold >= region_threshold else _task_grade(
         object_points, object_normals, hold_scores, free_scores >= config.free_threshold, region_threshold,
-        masks, hand_points, config, unseen)
+        masks, counts, hand_points, config, unseen)
     keeps_maybe = sure.feasible & (maybe.feasible if maybe is not None else False)
     chamfer = np.where(keeps_maybe, maybe.chamfer if maybe is not None else np.inf, sure.chamfer)
-    with_contact = np.flatnonzero(counts >= config.min_contact_points)
-    if len(with_contact) == 0:
-        raise SelectionError(f'none of the {len(hand_points)} valid grasps touches the object: no object '
-                             f'point within {config.contact_threshold_m * 1000:.0f} mm (aligned distance)')
+    with_contact = _touching(counts, config)
     keys = np.lexsort((chamfer[with_contact], sure.touched[with_contact], ~keeps_maybe[with_contact],
                        ~sure.feasible[with_contact]))
     return Selection(with_contact[keys], chamfer, counts, masks, sure.hold_mask, sure.hold_contacts,
@@ -278,7 +286,7 @@ class _Grade:
         return self.holds & (self.touched == 0)
 
 
-def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, hand_points, config,
+def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, counts, hand_points, config,
                 unseen) -> '_Grade | None':
     """Return the hold region, contact on it and free points touched for one free region (None: no hold)."""
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
@@ -287,12 +295,7 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
     hold_mask = hold_scores >= (RELAXED_HOLD_THRESHOLD if relaxed else region_threshold)
     if not hold_mask.any():
         return None
-    counts = masks.sum(axis=1)
-    target = points[hold_mask]
-    tree = cKDTree(target)
-    chamfer = np.full(len(masks), np.inf)
-    for k in np.flatnonzero(counts >= config.min_contact_points):
-        chamfer[k] = chamfer_distance_m2(points[masks[k]], target, tree)
+    chamfer = _chamfer_to(points, masks, counts, hold_mask, config)
     hold_contacts = (masks & hold_mask).sum(axis=1)
     holds = (hold_contacts >= 1) & (hold_contacts >= config.min_hold_fraction * counts)
     free_points, free_normals = _free_region(points, normals, free_mask, unseen)

@@ -27,6 +27,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
+from dexgrasp_hands.cloud_msgs import viewpoint_of
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
 from dexgrasp_hands.ros_node import (
     cancel_topic, CANCEL_QOS, check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC)
@@ -191,7 +192,7 @@ class SelectorNode(Node):
             selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m'),
                                       mode=value('selection_mode'), free_margin_m=value('free_margin_m'),
                                       free_check=value('free_check'), free_threshold=value('free_threshold')),
-            viewpoint=(0.0, 0.0, 0.0) if value('single_view') else None,
+            viewpoint=viewpoint_of(value('single_view')),
             validation=value('validation'), validate_batch=value('validate_batch'),
             best_first_k=value('best_first_k'), max_validated=value('max_validated'))
 
