@@ -52,3 +52,46 @@ def test_real_meshes_get_rule_labels():
         names = {SEEN_LABELS[k] for k in np.unique(labels)}
         assert expected <= names, (name, names)
     assert len(REAL_RULES) >= 10
+
+
+def test_each_procedural_object_gives_several_views():
+    one = procedural_set(DataConfig(seed=3, partial_fraction=1.0), 'train', 4, 128)
+    three = procedural_set(DataConfig(seed=3, partial_fraction=1.0, procedural_views=3), 'train', 4, 128)
+    assert len(one) == 4 and len(three) == 12 and three.partial.all()
+    assert three.names[:3] == [three.names[0]] * 3          # the views of one object come together
+    assert not np.allclose(three.points[0], three.points[1])  # seen from different sides
+
+
+def _share(labels, label):
+    return float((labels == SEEN_LABELS.index(label)).mean())
+
+
+def test_ycb_containers_have_an_inside_and_a_rim():
+    for name in ('ycb+024_bowl', 'ycb+065-a_cups', 'ycb+025_mug'):
+        points, labels = sample_real(name, 3000, np.random.default_rng(0))
+        # thin scanned walls: the inside is told by the faces' direction, about as large as the outside
+        assert 0.25 < _share(labels, 'contain') < 0.55, name
+        assert 0.25 < _share(labels, 'wrap_grasp') < 0.6, name
+        rim = points[labels == SEEN_LABELS.index('pourable')]
+        assert rim[:, 2].min() > points[:, 2].max() - 0.01, name
+    points, labels = sample_real('ycb+025_mug', 3000, np.random.default_rng(0))
+    handle = points[labels == SEEN_LABELS.index('grasp')]
+    assert 0.02 < _share(labels, 'grasp') < 0.1 and handle[:, 0].mean() > points[:, 0].mean() + 0.03
+
+
+def test_ycb_tools_are_held_at_the_handle():
+    """The handle of a flat tool is its thicker end (knife, screwdriver) or its finger loops (scissors)."""
+    for name, tip_label in (('ycb+032_knife', 'cut'), ('ycb+044_flat_screwdriver', 'none'),
+                            ('ycb+043_phillips_screwdriver', 'none'), ('ycb+037_scissors', 'cut')):
+        points, labels = sample_real(name, 3000, np.random.default_rng(0))
+        handle, tip = labels == SEEN_LABELS.index('grasp'), labels == SEEN_LABELS.index(tip_label)
+        assert handle.mean() > 0.3 and tip.mean() > 0.08, name
+        height = np.ptp(points[handle, 2]), np.ptp(points[tip, 2])
+        width = [np.ptp(points[mask, :2] @ np.linalg.svd(points[:, :2] - points[:, :2].mean(0))[2][1])
+                 for mask in (handle, tip)]
+        assert height[0] > height[1] or width[0] > width[1], (name, height, width)
+
+
+def test_configs_from_before_ycb_trained_on_none():
+    assert DataConfig.from_dict({'seed': 0}).ycb_train == ()
+    assert DataConfig().ycb_train and not set(DataConfig().ycb_train) & set(DataConfig().ycb_eval)

@@ -42,7 +42,7 @@ def test_training_command_checkpoints_and_resumes(tmp_path, tiny_config, encoder
     tiny_config = copy.deepcopy(tiny_config)  # the fixture is shared with the other tests
     tiny_config.iterations, tiny_config.checkpoint_every, tiny_config.eval_every = 4, 2, 4
     tiny_config.data.real_variants = 1
-    tiny_config.data.real_train = ('cup',)
+    tiny_config.data.real_train, tiny_config.data.ycb_train = ('cup',), ('ycb+032_knife',)
     tiny_config.data.procedural_eval = 4
     train(tiny_config, tmp_path, log_every=2, encoder=encoder)
     assert (tmp_path / 'last.pt').is_file() and (tmp_path / 'curves.png').is_file()

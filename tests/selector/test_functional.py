@@ -9,8 +9,8 @@ from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table
 from dexgrasp_hands.objects import estimate_normals, NORMAL_ORIENTATIONS
-from dexgrasp_selector.functional import (Ablation, afforded_tasks, judge, Judgement, procedural_object,
-                                          summarize, task_dependence)
+from dexgrasp_selector.functional import (Ablation, afforded_tasks, judge, Judgement, paired_comparison,
+                                          procedural_object, real_object, summarize, task_dependence)
 from dexgrasp_selector.selection import free_points_touched
 
 
@@ -61,6 +61,23 @@ def test_summaries_average_hands_and_count_task_dependent_choices():
     dependence = task_dependence(rows, load_task_table())
     assert dependence[('full', 'task')] == (100.0, 2) and dependence[('full', 'paper')] == (0.0, 2)
     assert not Judgement(True, 10, 4, 0).success and Judgement(True, 10, 5, 0).success
+
+
+def test_paired_comparison_counts_the_cases_that_changed():
+    row = lambda task, ok: {'object': 'o', 'hand': 'allegro', 'view': 'full', 'task': task,  # noqa: E731
+                            'success': {'task': ok}}
+    now = [row('pour', True), row('drink', True), row('fill', False), row('cut', True)]
+    before = [row('pour', False), row('drink', True), row('fill', True)]   # 'cut' not run before
+    entry = paired_comparison(now, before)['full']
+    assert (entry['cases'], entry['gained'], entry['lost']) == (3, 1, 1) and entry['p'] == 1.0
+    assert entry['now'] == pytest.approx(200 / 3) and 'single' not in paired_comparison(now, before)
+
+
+def test_a_held_out_ycb_scan_is_a_benchmark_object():
+    cup = real_object('ycb+065-j_cups')
+    assert cup.name == 'ycb+065-j_cups' and cup.points.shape == cup.normals.shape
+    assert abs(cup.points.mean(axis=0)).max() < 1e-3                    # centred on its samples
+    assert 'pour' in {task.name for task in afforded_tasks(cup, load_task_table())}
 
 
 def _free_mask(obj, task):
@@ -149,3 +166,15 @@ def test_the_single_view_example_is_one_camera_view_of_the_shipped_mug_and_regen
     in_mug = shipped['points'] @ pose[:3, :3].T + pose[:3, 3]
     mug = np.load(example_cloud_path())['points']
     assert np.median(cKDTree(mug).query(in_mug)[0]) < 0.004
+
+
+def test_the_benchmark_command_takes_the_samplers_guidance_and_a_run_to_compare_with():
+    from dexgrasp_selector.functional_cli import guidance_flags, parse_args
+    plain = parse_args(['--objects', 'mug'])
+    assert plain.guidance_config.mode == 'none' and guidance_flags(plain) == '' and plain.against is None
+    guided = parse_args(['--guidance', 'guided+refine', '--guidance-steps', '2', '--against', 'out/before'])
+    assert guided.guidance_config.mode == 'guided+refine' and guided.guidance_config.last_steps == 2
+    assert ' --guidance guided+refine --guidance-steps 2 ' in guidance_flags(guided) + ' '
+    assert str(guided.against) == 'out/before'
+    with pytest.raises(SystemExit):
+        parse_args(['--guidance', 'refine', '--guidance-scale', '-1'])

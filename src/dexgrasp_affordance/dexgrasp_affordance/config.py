@@ -39,10 +39,20 @@ class DataConfig:
     seed: int = 0
     procedural_train: int = 3000         # procedural objects in the training pool
     procedural_eval: int = 240           # held-out procedural objects (different seeds)
+    procedural_views: int = 1            # training clouds of each procedural object, each its own viewpoint
     real_variants: int = 60              # augmented copies of each real training mesh
     partial_fraction: float = 0.5        # share of single-view (depth camera) clouds
     real_train: tuple = ('cup', 'bowl', 'pan', 'scissors', 'toothbrush', 'hammer', 'mug')
     real_eval: tuple = ('knife', 'water_bottle', 'door_knob', 'flashlight', 'toothpaste')
+    # Rule-labelled YCB scans (data.real.YCB_RULES): trained on, and kept out for a second real held-out set.
+    # A checkpoint from before them (no ycb_train in its config) trained on none; of the ten near-identical
+    # 065 cups, five are trained on, one is held out.
+    ycb_train: tuple = ('ycb+024_bowl', 'ycb+065-a_cups', 'ycb+065-c_cups', 'ycb+065-e_cups',
+                        'ycb+065-g_cups', 'ycb+032_knife', 'ycb+030_fork', 'ycb+037_scissors',
+                        'ycb+048_hammer', 'ycb+033_spatula', 'ycb+043_phillips_screwdriver',
+                        'ycb+042_adjustable_wrench', 'ycb+021_bleach_cleanser', 'ycb+022_windex_bottle')
+    ycb_eval: tuple = ('ycb+025_mug', 'ycb+065-j_cups', 'ycb+031_spoon', 'ycb+044_flat_screwdriver',
+                       'ycb+006_mustard_bottle')
     random_rotation: bool = True         # SO(3) augmentation: real clouds come in any frame
 
     @classmethod
@@ -51,6 +61,8 @@ class DataConfig:
         config = _from_dict(cls, values)
         config.real_train = tuple(config.real_train)
         config.real_eval = tuple(config.real_eval)
+        config.ycb_train = tuple(config.ycb_train) if 'ycb_train' in (values or {}) else ()
+        config.ycb_eval = tuple(config.ycb_eval)
         return config
 
 

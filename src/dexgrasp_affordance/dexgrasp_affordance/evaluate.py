@@ -5,10 +5,10 @@ Usage::
     evaluate_affordance --checkpoint src/dexgrasp_affordance/checkpoints/openad_minilm.pt \
         --out src/dexgrasp_affordance/reports
 
-Sets: held-out procedural objects (seeds disjoint from training) and held-out ContactDB meshes
-(never trained on), each as full shapes and as single-view partial clouds; the real training meshes
-are reported too, for reference. Label sets: the 19 training labels, and OpenAD's unseen synonyms
-in their place (ground truth unchanged). Metrics: mIoU over labels present, overall accuracy, mean
+Sets: held-out procedural objects (seeds disjoint from training), held-out ContactDB meshes and
+held-out YCB scans (never trained on), each as full shapes and as single-view partial clouds; the real
+training meshes are reported too, for reference. Label sets: the 19 training labels, and OpenAD's unseen
+synonyms in their place (ground truth unchanged). Metrics: mIoU over labels present, overall accuracy, mean
 class accuracy; plus a binary IoU per free-text phrase against the label it names.
 """
 import argparse
@@ -34,9 +34,15 @@ def evaluation_sets(config, num_points: int, real_variants: int, procedural_coun
                          normals=normals)
     real_train = real_set(config.data, config.data.real_train, max(2, real_variants // 2), num_points, 'eval',
                           normals=normals)
+    ycb_eval = real_set(config.data, config.data.ycb_eval, real_variants, num_points, 'eval', normals=normals)
+    sources = [('procedural (held-out)', procedural), ('ContactDB (held-out)', real_eval),
+               ('YCB (held-out)', ycb_eval), ('ContactDB (training meshes)', real_train)]
+    if config.data.ycb_train:
+        sources.append(('YCB (training meshes)', real_set(config.data, config.data.ycb_train,
+                                                          max(2, real_variants // 4), num_points, 'eval',
+                                                          normals=normals)))
     sets = {}
-    for source, clouds in (('procedural (held-out)', procedural), ('ContactDB (held-out)', real_eval),
-                           ('ContactDB (training meshes)', real_train)):
+    for source, clouds in sources:
         for view, partial in (('full', False), ('partial', True)):
             sets[(source, view)] = clouds.subset(clouds.partial == partial)
     return sets
@@ -209,7 +215,8 @@ def _markdown(checkpoint, payload, config, rows, per_class, phrases, seconds, pi
              f'Checkpoint `{Path(checkpoint).name}` (step {payload.get("step", "?")}, '
              f'{config.model.num_points} points, width {config.model.width}); '
              f'held-out ContactDB objects: {", ".join(config.data.real_eval)}; '
-             f'training meshes: {", ".join(config.data.real_train)}. '
+             f'held-out YCB objects: {", ".join(config.data.ycb_eval)}; '
+             f'training meshes: {", ".join(config.data.real_train + config.data.ycb_train)}. '
              'Metrics in percent, averaged over the labels present in each set; clouds randomly rotated '
              '(SO(3)) and normalized to the unit sphere. Regenerate with `evaluate_affordance`. '
              'Labels: `seen` the training labels; `unseen` OpenAD\'s synonyms in their place (open '

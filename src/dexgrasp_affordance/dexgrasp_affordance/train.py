@@ -264,7 +264,10 @@ def parse_args(argv=None):
     parser.add_argument('--eval-every', type=int, default=TrainConfig.eval_every)
     parser.add_argument('--procedural-train', type=int, default=None,
                         help='procedural training objects (default: the config)')
+    parser.add_argument('--procedural-views', type=int, default=None,
+                        help='training clouds per procedural object, each from its own viewpoint')
     parser.add_argument('--real-variants', type=int, default=None)
+    parser.add_argument('--partial-fraction', type=float, default=None, help='share of single-view clouds')
     parser.add_argument('--width', type=int, default=None, help='backbone channel multiplier')
     parser.add_argument('--normals', action='store_true',
                         help='estimated normals as input features (with --init-from an xyz-only checkpoint: '
@@ -288,8 +291,12 @@ def main(argv=None):
     config.data.seed = args.seed
     if args.procedural_train is not None:
         config.data.procedural_train = args.procedural_train
+    if args.procedural_views is not None:
+        config.data.procedural_views = args.procedural_views
     if args.real_variants is not None:
         config.data.real_variants = args.real_variants
+    if args.partial_fraction is not None:
+        config.data.partial_fraction = args.partial_fraction
     if args.width is not None:
         config.model.width = args.width
     config.model.normals = args.normals

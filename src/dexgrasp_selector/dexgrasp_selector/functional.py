@@ -37,7 +37,7 @@ import torch
 import trimesh
 
 from dexgrasp_affordance.data.procedural import make_object
-from dexgrasp_affordance.data.real import load_contactdb, sample_real
+from dexgrasp_affordance.data.real import face_normals_at, load_real, qualified_name, sample_real
 from dexgrasp_affordance.data.views import partial_view_from
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import AffordanceSegmenter, TaskSegmentation
@@ -58,6 +58,9 @@ MIN_PART_FRACTION = 0.02      # an object affords a task when its hold (and free
 PROCEDURAL_FAMILIES = ('mug', 'cup', 'teapot', 'kettle', 'pitcher', 'wine_glass', 'bottle', 'jar', 'knife',
                        'scissors', 'pan', 'saucepan', 'spray_bottle', 'flashlight', 'ladle', 'hammer')
 REAL_HELD_OUT = ('knife', 'water_bottle', 'flashlight', 'door_knob', 'toothpaste')
+# The YCB scans the affordance network is evaluated on (DataConfig.ycb_eval) less the mustard bottle, which
+# the sampler trained on (MultiDex's split): real household shapes that no model here ever saw.
+YCB_HELD_OUT = ('ycb+025_mug', 'ycb+065-j_cups', 'ycb+031_spoon', 'ycb+044_flat_screwdriver')
 VIEWS = ('full', 'single')
 MODES = ('task', 'paper')                # the rules, both best-first (the planner's default validation)
 ALL_MODES = ('task_all', 'paper_all')    # the rules among all of the first --validate-all candidates
@@ -98,29 +101,20 @@ def procedural_object(family: str, index: int, seed: int = 0) -> LabelledObject:
 
 
 def real_object(name: str, seed: int = 0) -> LabelledObject:
-    """Return a rule-labelled ContactDB mesh, centred on its surface samples."""
+    """Return a rule-labelled real mesh (ContactDB ``knife``, YCB ``ycb+025_mug``), centred on its samples."""
     points, labels = sample_real(name, DENSE_POINTS, np.random.default_rng([seed, 11]))
-    mesh = load_contactdb(name)
+    mesh = load_real(name)
     centre = points.mean(axis=0)
     mesh.apply_translation(-centre)
     points = (points - centre).astype(np.float32)
-    return LabelledObject(f'contactdb+{name}', mesh, points, labels, _face_normals(mesh, points))
-
-
-def _face_normals(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """Return the normals of the faces nearest to ``points`` (Open3D: trimesh's query needs rtree)."""
-    import open3d as o3d
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
-    closest = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
-    return mesh.face_normals[closest['primitive_ids'].numpy()].astype(np.float32)
+    return LabelledObject(qualified_name(name), mesh, points, labels, face_normals_at(mesh, points))
 
 
 def benchmark_objects(procedural_per_family: int = 1, real: bool = True, seed: int = 0) -> list:
     """Every object of the benchmark, procedural first."""
     objects = [procedural_object(family, i, seed) for family in PROCEDURAL_FAMILIES
                for i in range(procedural_per_family)]
-    return objects + ([real_object(name, seed) for name in REAL_HELD_OUT] if real else [])
+    return objects + ([real_object(name, seed) for name in REAL_HELD_OUT + YCB_HELD_OUT] if real else [])
 
 
 def afforded_tasks(obj: LabelledObject, tasks: dict) -> list:
@@ -312,12 +306,18 @@ class FunctionalBenchmark:
 
     def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
-                 max_validated: int = 64, ablation: Ablation = Ablation()):
-        """Load the sampler, the affordance network and the physics validator."""
+                 max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None):
+        """Load the sampler, the affordance network and the physics validator.
+
+        ``guidance``: the sampler's collision guidance (``dexgrasp_sampler.guidance.GuidanceConfig``;
+        default none, as ``sampler_node``).
+        """
         from dexgrasp_physics.params import PhysicsParams
         from dexgrasp_physics.validator import PhysicsValidator
+        from dexgrasp_sampler.guidance import UNGUIDED
         from dexgrasp_sampler.sampler import GraspSampler
         self.physics, self.candidates, self.seed = physics, candidates, seed
+        self.guidance = guidance or UNGUIDED
         self.best_first_candidates, self.batch = best_first_candidates, batch
         self.max_validated = max_validated
         self.sampler = GraspSampler(device='cpu')
@@ -347,7 +347,7 @@ class FunctionalBenchmark:
         rng = np.random.default_rng(case_seed)
         cloud, camera = pipeline_cloud(obj, view, rng)
         total = max(self.candidates, self.best_first_candidates)
-        sampled = self.sampler.sample(cloud, hand, total, seed=case_seed).grasps
+        sampled = self.sampler.sample(cloud, hand, total, seed=case_seed, guidance=self.guidance).grasps
         verdicts = _Verdicts(self, obj, cloud, sampled)
         first = np.arange(self.candidates)
         verdicts.ensure(first)
@@ -500,6 +500,32 @@ def per_task(rows: list) -> dict:
             entry.setdefault(mode, []).append(r['success'][mode])
     return {key: {k: 100.0 * np.mean(v) for k, v in value.items()} | {'cases': len(value['task'])}
             for key, value in out.items()}
+
+
+def paired_comparison(rows: list, before: list, mode: str = 'task') -> dict:
+    """Per view: cases both runs judged, how many succeed only in ``rows`` / only in ``before``, sign test.
+
+    Cases are matched by (object, hand, view, task); with the benchmark's seeds both runs saw the same
+    rotations, clouds and candidates, so a difference is the change under test (p: two-sided sign test
+    on the discordant cases).
+    """
+    from scipy.stats import binomtest
+
+    def keyed(table):
+        return {(r['object'], r['hand'], r['view'], r['task']): r['success'][mode] for r in table
+                if mode in r['success']}
+    now, then = keyed(rows), keyed(before)
+    out = {}
+    for view in VIEWS:
+        common = [key for key in now if key[2] == view and key in then]
+        if not common:
+            continue
+        gained = sum(now[k] and not then[k] for k in common)
+        lost = sum(then[k] and not now[k] for k in common)
+        out[view] = {'cases': len(common), 'now': 100.0 * np.mean([now[k] for k in common]),
+                     'before': 100.0 * np.mean([then[k] for k in common]), 'gained': gained, 'lost': lost,
+                     'p': binomtest(gained, gained + lost).pvalue if gained + lost else 1.0}
+    return out
 
 
 def random_rotation(seed: int) -> np.ndarray:

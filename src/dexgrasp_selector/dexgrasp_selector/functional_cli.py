@@ -19,8 +19,9 @@ import numpy as np
 from tqdm import tqdm
 
 from dexgrasp_hands.hand_specs import HAND_NAMES
+from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_arguments, UNGUIDED
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
-                         JUDGE_CONTACT_M, load_results,
+                         JUDGE_CONTACT_M, load_results, paired_comparison,
                          modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
 
 
@@ -39,13 +40,17 @@ def parse_args(argv=None):
                         help='also validate the first N candidates and select among the valid ones '
                              '(task_all, paper_all), and measure achievable (N physics tests per case)')
     parser.add_argument('--procedural-per-family', type=int, default=1)
-    parser.add_argument('--no-real', action='store_true', help='leave out the held-out ContactDB meshes')
+    parser.add_argument('--no-real', action='store_true',
+                        help='leave out the held-out real meshes (ContactDB, YCB)')
+    parser.add_argument('--against', type=Path, default=None, metavar='DIR',
+                        help="another run's folder: the report compares the task rule with it, case by case")
     parser.add_argument('--objects', nargs='*', default=None,
                         help='only these object names (substring match)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
     parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
+    add_guidance_arguments(parser, UNGUIDED)
     ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
     ablation.add_argument('--segmentation', choices=ABLATION_CHOICES['segmentation'], default='model')
@@ -64,7 +69,8 @@ def parse_args(argv=None):
     try:
         args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction,
                                  args.free_margin_m, args.unseen, args.free_threshold)
-    except ValueError as error:
+        args.guidance_config = guidance_from_arguments(args, UNGUIDED)
+    except ValueError as error:   # GuidanceConfigError is one
         parser.error(str(error))
     return args
 
@@ -87,7 +93,7 @@ def main(argv=None) -> int:
           flush=True)
     bench = FunctionalBenchmark(args.physics, args.validate_all, args.seed, args.workers,
                                 args.affordance_checkpoint, args.best_first_candidates,
-                                ablation=args.ablation)
+                                ablation=args.ablation, guidance=args.guidance_config)
     started = time.time()
     renders = []
     try:
@@ -132,6 +138,20 @@ def ablation_flags(ablation: Ablation) -> str:
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
 
+def guidance_flags(args) -> str:
+    """Return the collision-guidance flags of a guided run (none for the plain sampler)."""
+    if args.guidance == 'none':
+        return ''
+    return (f' --guidance {args.guidance} --guidance-steps {args.guidance_steps} --guidance-scale '
+            f'{args.guidance_scale} --refine-steps {args.refine_steps} --guidance-margin-mm '
+            f'{args.guidance_margin_mm} --guidance-moves {args.guidance_moves}')
+
+
+def optional_flag(name: str, value) -> str:
+    """Return `` --name value`` when the option was given."""
+    return f' --{name} {value}' if value else ''
+
+
 def objects_flag(objects) -> str:
     """Return the --objects flag when the run was restricted to some objects."""
     return f' --objects {" ".join(objects)}' if objects else ''
@@ -160,7 +180,9 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{args.best_first_candidates} --validate-all {args.validate_all} --procedural-per-family '
                f'{args.procedural_per_family}{" --no-real" if args.no_real else ""} --seed {args.seed}'
                f'{subset_flag("hands", args.hands, HAND_NAMES)}{subset_flag("views", args.views, VIEWS)}'
-               f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}')
+               f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
+               f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
+               f'{optional_flag("against", args.against)}{guidance_flags(args)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes), randomly rotated; the pipeline sees a full cloud or one camera view; physics '
@@ -189,6 +211,8 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
     for (task, view), entry in sorted(per_task(rows).items()):
         cells = ' | '.join(f'{entry[m]:.1f}' for m in modes)
         lines.append(f'| {task} | {view} | {entry["cases"]} | {cells} |')
+    if args.against is not None:
+        lines += paired_lines(rows, load_results(args.against / 'results.jsonl'), args.against)
     failures = {}
     for r in rows:
         if not r['success']['task']:
@@ -213,6 +237,17 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
             lines.append(f'![{case.object} {case.hand} {case.view} {case.task}]({name})')
     (args.out / 'report.md').write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines[:10 + len(table)]), flush=True)
+
+
+def paired_lines(rows: list, before: list, folder: Path) -> list:
+    """Report lines comparing the task rule's successes with another run's on the same cases."""
+    lines = ['', f'## Against `{folder}` (task rule, the same cases)', '',
+             '| view | cases | this run | that run | succeed only here | only there | sign test p |',
+             '|---|---:|---:|---:|---:|---:|---:|']
+    for view, entry in paired_comparison(rows, before).items():
+        lines.append(f'| {view} | {entry["cases"]} | {entry["now"]:.1f} | {entry["before"]:.1f} | '
+                     f'{entry["gained"]} | {entry["lost"]} | {entry["p"]:.3f} |')
+    return lines
 
 
 def render_case(obj, case, task, path: Path) -> None:

@@ -15,7 +15,7 @@ import torch
 from ..config import DataConfig
 from ..labels import SEEN_LABELS
 from .procedural import FAMILIES, make_object
-from .real import sample_real
+from .real import qualified_name, sample_real
 from .shapes import sample_parts
 from .views import make_view
 
@@ -84,8 +84,10 @@ def procedural_set(config: DataConfig, split: str, count: int, num_points: int,
                    views=('full', 'partial'), normals: bool = False) -> CloudSet:
     """Build ``count`` procedural objects of a split, cycling through the families.
 
-    For training each object gets one view, partial with probability ``partial_fraction``; for
-    evaluation each object is rendered once per entry of ``views``.
+    For training each object gets ``procedural_views`` views, each partial with probability
+    ``partial_fraction`` and seen from its own random direction (a depth camera meets an object from any
+    side, so several views of one shape teach more than one); for evaluation each object is rendered once
+    per entry of ``views``.
     """
     families = sorted(FAMILIES)
     samples = []
@@ -95,7 +97,8 @@ def procedural_set(config: DataConfig, split: str, count: int, num_points: int,
         dense_points, dense_labels = procedural_object(family, seed)
         rng = np.random.default_rng(seed + [1])
         if split == 'train':
-            chosen = ['partial' if rng.random() < config.partial_fraction else 'full']
+            chosen = ['partial' if rng.random() < config.partial_fraction else 'full'
+                      for _ in range(config.procedural_views)]
         else:
             chosen = list(views)
         for view in chosen:
@@ -122,7 +125,7 @@ def real_set(config: DataConfig, names, variants: int, num_points: int, split: s
                 points, labels, *estimated = make_view(dense_points, dense_labels, num_points,
                                                        view == 'partial', rng, rotate=config.random_rotation,
                                                        normals=normals)
-                samples.append((points, labels, f'contactdb+{name}', view == 'partial', *estimated))
+                samples.append((points, labels, qualified_name(name), view == 'partial', *estimated))
     return _stack(samples)
 
 
@@ -135,10 +138,10 @@ def concatenate(sets) -> CloudSet:
 
 
 def training_set(config: DataConfig, num_points: int, normals: bool = False) -> CloudSet:
-    """Procedural training objects plus augmented copies of the real training meshes."""
+    """Procedural training objects plus augmented copies of the real training meshes (ContactDB, YCB)."""
     return concatenate([procedural_set(config, 'train', config.procedural_train, num_points, normals=normals),
-                        real_set(config, config.real_train, config.real_variants, num_points, 'train',
-                                 normals=normals)])
+                        real_set(config, config.real_train + config.ycb_train, config.real_variants,
+                                 num_points, 'train', normals=normals)])
 
 
 class AugmentedLoader:
