@@ -1,10 +1,10 @@
 """Procedural objects, views and the rule-labelled ContactDB meshes."""
 import numpy as np
 
-from dexgrasp_affordance.config import DataConfig
+from dexgrasp_affordance.config import DataConfig, YCB_TRAINING_SCANS
 from dexgrasp_affordance.data.dataset import procedural_object, procedural_set
 from dexgrasp_affordance.data.procedural import FAMILIES
-from dexgrasp_affordance.data.real import REAL_RULES, sample_real
+from dexgrasp_affordance.data.real import REAL_RULES, sample_real, YCB_RULES
 from dexgrasp_affordance.data.views import make_view, normalize_cloud
 from dexgrasp_affordance.labels import SEEN_LABELS
 
@@ -92,6 +92,8 @@ def test_ycb_tools_are_held_at_the_handle():
         assert height[0] > height[1] or width[0] > width[1], (name, height, width)
 
 
-def test_configs_from_before_ycb_trained_on_none():
-    assert DataConfig.from_dict({'seed': 0}).ycb_train == ()
-    assert DataConfig().ycb_train and not set(DataConfig().ycb_train) & set(DataConfig().ycb_eval)
+def test_ycb_scans_are_held_out_unless_a_run_asks_for_them():
+    assert DataConfig.from_dict({'seed': 0}).ycb_train == () == DataConfig().ycb_train
+    assert DataConfig.from_dict({'ycb_train': ['ycb+030_fork']}).ycb_train == ('ycb+030_fork',)
+    assert not set(YCB_TRAINING_SCANS) & set(DataConfig().ycb_eval)
+    assert set(YCB_TRAINING_SCANS) | set(DataConfig().ycb_eval) <= {f'ycb+{name}' for name in YCB_RULES}

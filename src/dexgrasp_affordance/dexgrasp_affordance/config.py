@@ -1,6 +1,14 @@
 """Typed configurations: data, model and training settings are data, kept in the checkpoint."""
 from dataclasses import asdict, dataclass, field, fields
 
+# Rule-labelled YCB scans (data.real.YCB_RULES) a training run may add (train_affordance --ycb-train); of
+# the ten near-identical 065 cups, five. Tried, not shipped: the run with them lost 23 points of mIoU on the
+# held-out ContactDB row (it calls the knife's handle `stab`, as on the fork's tines); README, "Tried".
+YCB_TRAINING_SCANS = (
+    'ycb+024_bowl', 'ycb+065-a_cups', 'ycb+065-c_cups', 'ycb+065-e_cups', 'ycb+065-g_cups', 'ycb+032_knife',
+    'ycb+030_fork', 'ycb+037_scissors', 'ycb+048_hammer', 'ycb+033_spatula', 'ycb+043_phillips_screwdriver',
+    'ycb+042_adjustable_wrench', 'ycb+021_bleach_cleanser', 'ycb+022_windex_bottle')
+
 
 def _from_dict(cls, values: dict):
     """Build dataclass ``cls`` from ``values``, ignoring keys it does not know (older checkpoints)."""
@@ -44,13 +52,9 @@ class DataConfig:
     partial_fraction: float = 0.5        # share of single-view (depth camera) clouds
     real_train: tuple = ('cup', 'bowl', 'pan', 'scissors', 'toothbrush', 'hammer', 'mug')
     real_eval: tuple = ('knife', 'water_bottle', 'door_knob', 'flashlight', 'toothpaste')
-    # Rule-labelled YCB scans (data.real.YCB_RULES): trained on, and kept out for a second real held-out set.
-    # A checkpoint from before them (no ycb_train in its config) trained on none; of the ten near-identical
-    # 065 cups, five are trained on, one is held out.
-    ycb_train: tuple = ('ycb+024_bowl', 'ycb+065-a_cups', 'ycb+065-c_cups', 'ycb+065-e_cups',
-                        'ycb+065-g_cups', 'ycb+032_knife', 'ycb+030_fork', 'ycb+037_scissors',
-                        'ycb+048_hammer', 'ycb+033_spatula', 'ycb+043_phillips_screwdriver',
-                        'ycb+042_adjustable_wrench', 'ycb+021_bleach_cleanser', 'ycb+022_windex_bottle')
+    # Rule-labelled YCB scans trained on (none by default; YCB_TRAINING_SCANS is the tried set), and the ones
+    # kept out as a second real held-out set (never trained on; one cup of the ten).
+    ycb_train: tuple = ()
     ycb_eval: tuple = ('ycb+025_mug', 'ycb+065-j_cups', 'ycb+031_spoon', 'ycb+044_flat_screwdriver',
                        'ycb+006_mustard_bottle')
     random_rotation: bool = True         # SO(3) augmentation: real clouds come in any frame
@@ -61,7 +65,7 @@ class DataConfig:
         config = _from_dict(cls, values)
         config.real_train = tuple(config.real_train)
         config.real_eval = tuple(config.real_eval)
-        config.ycb_train = tuple(config.ycb_train) if 'ycb_train' in (values or {}) else ()
+        config.ycb_train = tuple(config.ycb_train)
         config.ycb_eval = tuple(config.ycb_eval)
         return config
 

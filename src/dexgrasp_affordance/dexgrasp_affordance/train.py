@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from .checkpoint import save_checkpoint
-from .config import TrainConfig
+from .config import TrainConfig, YCB_TRAINING_SCANS
 from .data.dataset import AugmentedLoader, CloudSet, procedural_set, training_set
 from .labels import LABEL_PHRASINGS, PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder
 from .metrics import confusion, scores_from_confusion
@@ -268,6 +268,8 @@ def parse_args(argv=None):
                         help='training clouds per procedural object, each from its own viewpoint')
     parser.add_argument('--real-variants', type=int, default=None)
     parser.add_argument('--partial-fraction', type=float, default=None, help='share of single-view clouds')
+    parser.add_argument('--ycb-train', nargs='*', default=None, metavar='SCAN',
+                        help='rule-labelled YCB scans to train on (no names: config.YCB_TRAINING_SCANS)')
     parser.add_argument('--width', type=int, default=None, help='backbone channel multiplier')
     parser.add_argument('--normals', action='store_true',
                         help='estimated normals as input features (with --init-from an xyz-only checkpoint: '
@@ -297,6 +299,8 @@ def main(argv=None):
         config.data.real_variants = args.real_variants
     if args.partial_fraction is not None:
         config.data.partial_fraction = args.partial_fraction
+    if args.ycb_train is not None:
+        config.data.ycb_train = tuple(args.ycb_train) or YCB_TRAINING_SCANS
     if args.width is not None:
         config.model.width = args.width
     config.model.normals = args.normals

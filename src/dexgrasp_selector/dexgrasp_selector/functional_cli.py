@@ -185,7 +185,8 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{optional_flag("against", args.against)}{guidance_flags(args)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
-             'meshes), randomly rotated; the pipeline sees a full cloud or one camera view; physics '
+             'meshes and YCB scans), randomly rotated; the pipeline sees a full cloud or one camera view; '
+             'physics '
              + ('on the true mesh.' if args.physics == 'mesh' else
                 'on the collision model of the cloud, the chosen grasp re-judged on the true mesh.'), '',
              'Functional success: physically valid, touching, at least half of its contact points '
