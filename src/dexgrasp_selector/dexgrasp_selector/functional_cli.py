@@ -4,6 +4,7 @@ Usage::
 
     evaluate_functional --out src/dexgrasp_selector/reports/functional            # full and single views
     evaluate_functional --out OUT --hands allegro --views full --objects mug knife --no-real   # quick
+    evaluate_functional --out OUT --objects ycb+ --against OTHER_OUT    # the held-out YCB scans, paired
 
 Results go to ``OUT/results.jsonl`` one (object, hand, view, task) per line as they come; a rerun skips the
 (object, hand, view) already there, so a killed run resumes. ``OUT/report.md`` has the tables and
