@@ -10,9 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 import trimesh
 
-from dexgrasp_affordance.data.dataset import DENSE_POINTS, procedural_object
-from dexgrasp_affordance.data.procedural import make_object
-from dexgrasp_affordance.data.shapes import sample_parts
+from dexgrasp_affordance.data.dataset import procedural_object, procedural_parts
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_hands.camera import DepthNoise, look_at, orbit_eye, PinholeIntrinsics, render_depth_view
 from dexgrasp_selector.bags import example_records, write_bag
@@ -52,9 +50,7 @@ def write_single_view(path: Path = EXAMPLES / 'mug_single_view.npz') -> None:
     expects), ``part_labels`` are the true parts (nearest dense surface point), ``camera_pose`` places the
     camera in the frame of ``mug.npz``.
     """
-    rng = np.random.default_rng(SEED)          # the draws of procedural_object('mug', SEED), mesh kept
-    parts = make_object('mug', rng)
-    points, labels = sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS)
+    parts, points, labels = procedural_parts('mug', SEED)     # procedural_object('mug', SEED), mesh kept
     # mug.npz is centred on its FPS points' bounding box, and FPS starts at a random point: the dense
     # surface's bounding box is the same centre within a fraction of a millimetre, and always the same.
     centre = (points.max(axis=0) + points.min(axis=0)) / 2

@@ -354,13 +354,13 @@ class FunctionalBenchmark:
         unvalidated_hands = self.posed(hand, sampled, 512)
         truth = cKDTree(obj.points).query(cloud)[1]     # the ground-truth point nearest each cloud point
         normals = self.ablation.normals_of(cloud, camera, obj.normals[truth])
+        viewpoint = camera if self.ablation.unseen == 'mirror' else None   # the selector's single-view guess
         results = []
         for task in afforded_tasks(obj, self.tasks):
             segmented = self.segmenter.segment_task(cloud, task_text(task), viewpoint=camera)
             segmentation = self.ablation.segmentation_of(segmented, task, obj.labels[truth])
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
-            viewpoint = camera if self.ablation.unseen == 'mirror' else None
             for rule in MODES:
                 case.chosen[rule], case.validated[rule], feasible = self._best_first(
                     rule, cloud, normals, segmentation, unvalidated_hands, verdicts, viewpoint)
@@ -369,8 +369,8 @@ class FunctionalBenchmark:
             if len(first):
                 everyone = judge(obj, task, verdicts.judged_of(first), verdicts.true_valid[first])
                 case.achievable = any(j.success for j in everyone)
+                hands, valid = verdicts.hands_of(first), verdicts.valid[first]
                 for rule, mode in zip(MODES, ALL_MODES):
-                    hands, valid = verdicts.hands_of(first), verdicts.valid[first]
                     case.chosen[mode] = self._choose(rule, cloud, normals, segmentation, hands, valid,
                                                      viewpoint)
             for mode, index in case.chosen.items():

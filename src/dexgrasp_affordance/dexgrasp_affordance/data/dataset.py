@@ -76,8 +76,14 @@ def _stack(samples) -> CloudSet:
 
 def procedural_object(family: str, seed_sequence) -> tuple:
     """Return dense (points, labels) of one procedural object in metres."""
+    return procedural_parts(family, seed_sequence)[1:]
+
+
+def procedural_parts(family: str, seed_sequence) -> tuple:
+    """Return (labelled mesh parts, dense points, labels) of one procedural object, as procedural_object."""
     rng = np.random.default_rng(seed_sequence)
-    return sample_parts(make_object(family, rng), DENSE_POINTS, rng, SEEN_LABELS)
+    parts = make_object(family, rng)
+    return (parts, *sample_parts(parts, DENSE_POINTS, rng, SEEN_LABELS))
 
 
 def procedural_set(config: DataConfig, split: str, count: int, num_points: int,
