@@ -168,21 +168,34 @@ def test_a_selector_killed_vanishes_for_its_clients_and_comes_back(runner, point
     assert _plan(runner, points).success
 
 
+def _peer_gone(message: str) -> bool:
+    """Tell whether the validate stage failed because its peer stopped (vanished, or said it shuts down).
+
+    A stopped physics node answers the validation it holds when its workers close before the service does
+    (a race of milliseconds); it must say so, never "internal error".
+    """
+    return message.startswith('validate:') and ('went away' in message or 'shutting down' in message)
+
+
 def test_a_peer_stopped_mid_validation_fails_the_stage_within_2_s(runner, points):
-    result = reliability.dead_peer(runner, points, signal.SIGINT)
+    try:
+        result = reliability.dead_peer(runner, points, signal.SIGINT)
+    finally:                          # whatever happened, the tests after this one need a physics node
+        reliability.restart_node(runner, 'physics_node')
     print(result)
-    assert result['message'].startswith('validate:') and 'went away' in result['message'], result
+    assert _peer_gone(result['message']), result
     assert result['seconds'] < 2.0, result
-    reliability.restart_node(runner, 'physics_node')
 
 
 def test_a_plan_queued_behind_a_busy_peer_fails_once_the_peer_is_stopped(runner, points):
     grasps = reliability.sample_good_grasps(runner, points)
-    result = reliability.busy_peer_stopped(runner, points, grasps, signal.SIGINT)
+    try:
+        result = reliability.busy_peer_stopped(runner, points, grasps, signal.SIGINT)
+    finally:
+        reliability.restart_node(runner, 'physics_node')
     print(result)
-    assert result['message'].startswith('validate:') and 'went away' in result['message'], result
+    assert _peer_gone(result['message']), result
     assert result['seconds'] < FAULT_LIMIT_S, result       # was the handshake's 10 s, then the failure
-    reliability.restart_node(runner, 'physics_node')
 
 
 def test_a_peer_killed_mid_validation_fails_the_stage_quickly(runner, points):

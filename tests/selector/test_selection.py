@@ -5,8 +5,8 @@ import trimesh
 
 from dexgrasp_hands.objects import sample_object_cloud
 from dexgrasp_selector.selection import (aligned_distance_dense, chamfer_distance_m2, contact_regions,
-                                         select_functional_grasp, select_task_grasp, SelectionConfig,
-                                         SelectionError)
+                                         hold_part_cloud, select_functional_grasp, select_task_grasp,
+                                         SelectionConfig, SelectionError)
 
 
 @pytest.fixture(scope='module')
@@ -128,6 +128,39 @@ def test_a_grasp_holds_only_when_enough_of_its_contact_is_on_the_hold_part(spher
     assert compromise.feasible == 0 and compromise.best == 1 and compromise.keeps_free
     with pytest.raises(ValueError, match='min_hold_fraction 1.5'):
         SelectionConfig(min_hold_fraction=1.5)
+
+
+def _shell_hand(direction, half_angle_rad, n=256, radius_m=0.052):
+    """Return a hand wrapped over the sphere: 2 mm off it, within ``half_angle_rad`` of ``direction``."""
+    rng = np.random.default_rng(0)
+    unit = rng.normal(size=(20000, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    direction = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    return radius_m * unit[unit @ direction > np.cos(half_angle_rad)][:n]
+
+
+def test_a_preferred_hold_share_ranks_grasps_mostly_on_the_hold_part_first(sphere_cloud):
+    points, normals = sphere_cloud.points, sphere_cloud.normals
+    hold = (points[:, 0] < -0.035).astype(np.float32)           # a small handle cap, nothing to keep free
+    wraps = _shell_hand([-1.0, 0.0, 0.0], 1.2)                  # covers the cap and far beyond it
+    on_cap = _shell_hand([-1.0, 0.0, 0.0], 0.3)                 # within the cap
+    hands = np.stack([wraps, on_cap])
+    chamfer = select_task_grasp(points, normals, hold, None, 0.5, hands)
+    preferred = select_task_grasp(points, normals, hold, None, 0.5, hands,
+                                  SelectionConfig(preferred_hold_fraction=0.5))
+    # The symmetric Chamfer distance rewards covering the whole hold region, contact off it or not.
+    assert chamfer.hold_contacts[0] < 0.5 * chamfer.contact_points[0] and chamfer.best == 0
+    assert preferred.best == 1 and preferred.feasible == 2
+    with pytest.raises(ValueError, match='preferred_hold_fraction -0.1'):
+        SelectionConfig(preferred_hold_fraction=-0.1)
+
+
+def test_only_a_small_hold_part_is_a_cloud_to_sample_grasps_on(sphere_cloud):
+    points = sphere_cloud.points
+    handle = points[:, 0] < -0.035
+    assert np.array_equal(hold_part_cloud(points, handle), points[handle])
+    assert hold_part_cloud(points, points[:, 0] < 0.02) is None          # most of the object: the body
+    assert hold_part_cloud(points, points[:, 0] < -0.0499) is None       # a few points are no part
 
 
 def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sphere_cloud):

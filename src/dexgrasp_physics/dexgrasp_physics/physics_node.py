@@ -46,6 +46,7 @@ CANDIDATES_TOPIC = 'grasp_candidates'
 VALIDATED_TOPIC = 'validated_grasps'
 INPUT_ERRORS = (CloudError, GraspMessageError, UnknownHand, GraspInputError, ReconstructionError,
                 DecompositionError, ParameterError)
+SHUTTING_DOWN = f'{NODE_NAME} is shutting down; the validation was not finished'
 
 
 class BadRequest(ValueError):
@@ -116,6 +117,7 @@ class PhysicsNode(Node):
             if refusal:
                 raise StartupParameterError(name, refusal)
         self._validator = self._make_validator(self._current())
+        self._closing = threading.Event()     # set by close(): a validation in flight answers "shutting down"
         self.add_on_set_parameters_callback(self._on_set_parameters)
         work = MutuallyExclusiveCallbackGroup()        # one validation at a time: they share the workers
         self._service = self.create_service(ValidateGrasps, SERVICE, self._on_validate, callback_group=work)
@@ -247,8 +249,13 @@ class PhysicsNode(Node):
             self.get_logger().warn(f'refused a request: {error}')
         except Exception as error:  # the node keeps serving whatever a request does to the library
             response.success = False
-            response.message = f'internal error: {type(error).__name__}: {error}'
-            self.get_logger().error(response.message)
+            if self._closing.is_set():    # the workers closed under the validation: not a fault of it
+                response.message = f'stopped: {SHUTTING_DOWN}'
+                self.get_logger().info(f'stopped a validation of {len(request.grasps.grasps)} grasps: '
+                                       f'{SHUTTING_DOWN}')
+            else:
+                response.message = f'internal error: {type(error).__name__}: {error}'
+                self.get_logger().error(response.message)
         response.elapsed_s = time.perf_counter() - started
         return response
 
@@ -262,6 +269,8 @@ class PhysicsNode(Node):
             raise BadRequest(f'timeout_s is {timeout_s}; expected seconds >= 0 (0: no limit)')
 
         def stop():
+            if self._closing.is_set():
+                return SHUTTING_DOWN
             if call_id and call_id in self._cancelled:
                 return f'call {call_id!r} was cancelled by its caller'
             waited = time.monotonic() - received
@@ -269,6 +278,11 @@ class PhysicsNode(Node):
                 return f"the caller's timeout_s {timeout_s:g} s passed ({waited:.1f} s)"
             return None
         return stop
+
+    def close(self) -> None:
+        """Stop the worker processes; a validation still running answers that the node is shutting down."""
+        self._closing.set()
+        self._validator.close()
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         self._latest_cloud = msg
@@ -293,7 +307,7 @@ class PhysicsNode(Node):
 
 def main(args=None):
     """Run the node until SIGINT/SIGTERM; the worker pool is closed before the node is destroyed."""
-    sys.exit(run_node(PhysicsNode, close=lambda node: node._validator.close(), args=args))
+    sys.exit(run_node(PhysicsNode, close=PhysicsNode.close, args=args))
 
 
 if __name__ == '__main__':

@@ -42,11 +42,12 @@ from dexgrasp_affordance.data.views import partial_view_from
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import AffordanceSegmenter, TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table, Task, TASK_REGION_THRESHOLD
+from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import contact_regions, FREE_CHECKS, select_functional_grasp, select_task_grasp, \
-    SelectionConfig, SelectionError
+from .selection import contact_regions, FREE_CHECKS, hold_part_cloud, HOLD_PART_MAX_SHARE, \
+    select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
@@ -216,6 +217,7 @@ class Ablation:
     segmentation: str = 'model'
     free_check: str = 'aligned'
     min_hold_fraction: float = SelectionConfig.min_hold_fraction
+    preferred_hold_fraction: float = SelectionConfig.preferred_hold_fraction
     free_margin_m: float = SelectionConfig.free_margin_m
     unseen: str = 'mirror'
     free_threshold: float = SelectionConfig.free_threshold
@@ -230,6 +232,7 @@ class Ablation:
     def selection_config(self) -> SelectionConfig:
         """Return the task rule's thresholds under this ablation (SelectionConfig validates them)."""
         return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction,
+                               preferred_hold_fraction=self.preferred_hold_fraction,
                                free_margin_m=self.free_margin_m, free_threshold=self.free_threshold)
 
     def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
@@ -306,12 +309,18 @@ class FunctionalBenchmark:
 
     def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
-                 max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None):
+                 max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None,
+                 hold_sampling: float = 0.0):
         """Load the sampler, the affordance network and the physics validator.
 
         ``guidance``: the sampler's collision guidance (``dexgrasp_sampler.guidance.GuidanceConfig``;
-        default none, as ``sampler_node``).
+        default none, as ``sampler_node``). ``hold_sampling``: this share of the best-first candidates is
+        sampled on the task's hold part alone when it is a small part (``selection.hold_part_cloud``), in
+        place of as many whole-cloud ones (0: all on the whole cloud, the planner's way).
         """
+        if not 0.0 <= hold_sampling < 1.0:
+            raise ValueError(f'hold_sampling {hold_sampling}; expected a share in [0, 1)')
+        self.hold_sampling = hold_sampling
         from dexgrasp_physics.params import PhysicsParams
         from dexgrasp_physics.validator import PhysicsValidator
         from dexgrasp_sampler.guidance import UNGUIDED
@@ -355,15 +364,19 @@ class FunctionalBenchmark:
         truth = cKDTree(obj.points).query(cloud)[1]     # the ground-truth point nearest each cloud point
         normals = self.ablation.normals_of(cloud, camera, obj.normals[truth])
         viewpoint = camera if self.ablation.unseen == 'mirror' else None   # the selector's single-view guess
-        results = []
+        results, part_sets = [], {}
         for task in afforded_tasks(obj, self.tasks):
             segmented = self.segmenter.segment_task(cloud, task_text(task), viewpoint=camera)
             segmentation = self.ablation.segmentation_of(segmented, task, obj.labels[truth])
             case = CaseResult(obj.name, hand, view, task.name, int(verdicts.valid[first].sum()), None,
                               understood=segmentation.task.task.name)
+            task_verdicts, task_hands = self._candidates_for(segmentation, cloud, hand, case_seed, obj,
+                                                             (verdicts, unvalidated_hands), part_sets)
+            chosen_from = {}
             for rule in MODES:
                 case.chosen[rule], case.validated[rule], feasible = self._best_first(
-                    rule, cloud, normals, segmentation, unvalidated_hands, verdicts, viewpoint)
+                    rule, cloud, normals, segmentation, task_hands, task_verdicts, viewpoint)
+                chosen_from[rule] = task_verdicts
                 if feasible is not None:
                     case.feasible[rule] = feasible
             if len(first):
@@ -373,17 +386,40 @@ class FunctionalBenchmark:
                 for rule, mode in zip(MODES, ALL_MODES):
                     case.chosen[mode] = self._choose(rule, cloud, normals, segmentation, hands, valid,
                                                      viewpoint)
+                    chosen_from[mode] = verdicts
             for mode, index in case.chosen.items():
-                judgement = judge(obj, task, verdicts.judged_of([index]), verdicts.true_valid[[index]])[0] \
+                source = chosen_from[mode]
+                judgement = judge(obj, task, source.judged_of([index]), source.true_valid[[index]])[0] \
                     if index >= 0 else Judgement(False, 0, 0, 0)
                 case.success[mode] = judgement.success
                 case.detail[mode] = asdict(judgement)
-            case.hands = {mode: verdicts.hands[i] for mode, i in case.chosen.items() if i >= 0}
+            case.hands = {mode: chosen_from[mode].hands[i] for mode, i in case.chosen.items() if i >= 0}
             results.append(case)
         elapsed = time.perf_counter() - started
         for case in results:
             case.seconds = elapsed / max(len(results), 1)
         return results
+
+    def _candidates_for(self, segmentation, cloud, hand, case_seed, obj, whole, part_sets) -> tuple:
+        """(verdicts, posed hands) of the best-first candidates of one task.
+
+        ``whole`` is the case's whole-cloud candidates; under ``hold_sampling``, a task whose hold part is
+        small gets its last share replaced by grasps sampled on that part (kept in ``part_sets`` by hold
+        region, so tasks that hold the same part share them and their verdicts).
+        """
+        verdicts, _ = whole
+        extra = int(round(self.hold_sampling * len(verdicts.sampled)))
+        part = hold_part_cloud(cloud, segmentation.hold_region, HOLD_PART_MAX_SHARE) if extra else None
+        if part is None:
+            return whole
+        key = segmentation.hold_region.tobytes()
+        if key not in part_sets:
+            kept = verdicts.sampled.subset(np.arange(len(verdicts.sampled) - extra))
+            on_part = self.sampler.sample(part, hand, extra, seed=case_seed + 1,
+                                          guidance=self.guidance).grasps
+            candidates = GraspSet.concatenate([kept, on_part])
+            part_sets[key] = (_Verdicts(self, obj, cloud, candidates), self.posed(hand, candidates, 512))
+        return part_sets[key]
 
     def _choose(self, mode, cloud, normals, segmentation, hands, valid, viewpoint) -> int:
         """Return the index (into all candidates) the rule picks among the valid ones, -1 when it cannot."""

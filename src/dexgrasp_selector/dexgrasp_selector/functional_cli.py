@@ -51,6 +51,10 @@ def parse_args(argv=None):
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
     parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
+    parser.add_argument('--hold-sampling', type=float, default=0.0, metavar='SHARE',
+                        help="this share of the best-first candidates is sampled on a task's small hold "
+                             "part (a handle, a stem) alone, in place of whole-cloud ones (0: none, the "
+                             "planner's way)")
     add_guidance_arguments(parser, UNGUIDED)
     ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
@@ -58,6 +62,9 @@ def parse_args(argv=None):
     ablation.add_argument('--free-check', choices=ABLATION_CHOICES['free_check'], default='aligned')
     ablation.add_argument('--min-hold-fraction', type=float, default=Ablation.min_hold_fraction,
                           help="the task rule's share of contact on hold parts (0: one point is enough)")
+    ablation.add_argument('--preferred-hold-fraction', type=float, default=Ablation.preferred_hold_fraction,
+                          help="the task rule ranks first the feasible grasps with this share of contact on "
+                               "hold parts (0: no preference)")
     ablation.add_argument('--free-margin-m', type=float, default=Ablation.free_margin_m,
                           help="the task rule's margin around free parts, m")
     ablation.add_argument('--free-threshold', type=float, default=Ablation.free_threshold,
@@ -68,8 +75,10 @@ def parse_args(argv=None):
                                "(the selector's default) or judge by what is seen only")
     args = parser.parse_args(argv)
     try:
-        args.ablation = Ablation(args.normals, args.segmentation, args.free_check, args.min_hold_fraction,
-                                 args.free_margin_m, args.unseen, args.free_threshold)
+        args.ablation = Ablation(
+            normals=args.normals, segmentation=args.segmentation, free_check=args.free_check,
+            min_hold_fraction=args.min_hold_fraction, preferred_hold_fraction=args.preferred_hold_fraction,
+            free_margin_m=args.free_margin_m, unseen=args.unseen, free_threshold=args.free_threshold)
         args.guidance_config = guidance_from_arguments(args, UNGUIDED)
     except ValueError as error:   # GuidanceConfigError is one
         parser.error(str(error))
@@ -94,7 +103,8 @@ def main(argv=None) -> int:
           flush=True)
     bench = FunctionalBenchmark(args.physics, args.validate_all, args.seed, args.workers,
                                 args.affordance_checkpoint, args.best_first_candidates,
-                                ablation=args.ablation, guidance=args.guidance_config)
+                                ablation=args.ablation, guidance=args.guidance_config,
+                                hold_sampling=args.hold_sampling)
     started = time.time()
     renders = []
     try:
@@ -134,7 +144,8 @@ def subset_flag(name: str, chosen, everything) -> str:
 
 def ablation_flags(ablation: Ablation) -> str:
     """Return the command-line flags of the ablations that differ from the pipeline's own."""
-    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'free_margin_m', 'free_threshold')
+    names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'preferred_hold_fraction', 'free_margin_m',
+                                       'free_threshold')
     return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in names
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
@@ -183,7 +194,8 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{subset_flag("hands", args.hands, HAND_NAMES)}{subset_flag("views", args.views, VIEWS)}'
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
                f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
-               f'{optional_flag("against", args.against)}{guidance_flags(args)}')
+               f'{optional_flag("against", args.against)}{guidance_flags(args)}'
+               f'{optional_flag("hold-sampling", args.hold_sampling)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes and YCB scans), randomly rotated; the pipeline sees a full cloud or one camera view; '

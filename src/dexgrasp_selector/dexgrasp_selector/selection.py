@@ -23,7 +23,10 @@
   (``dexgrasp_hands.objects.mirrored_unseen_side``) and kept free too. ``min_hold_fraction`` (default 0:
   one contact point is enough) can demand that a share of the contact lie on the hold region, as the
   functional judge does (half); measured on 340 cases it changed 22 choices for 7 successes gained and 5
-  lost (the Chamfer term already prefers grasps on the hold region), so it is off.
+  lost (the Chamfer term already prefers grasps on the hold region), so it is off. The softer
+  ``preferred_hold_fraction`` (default 0: off) only ranks the feasible grasps with that share first; at
+  0.5 it gained 7 and lost 3 cases on full clouds and gained 1 and lost 5 on single views (tuning split,
+  the selector README), no significant change either way, so it is off too.
 * ``paper`` mode: the paper's rule (Sec. 3.4), the valid grasp whose contact region has the smallest
   Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
   the named region: for "pour" that is the spout.
@@ -44,6 +47,10 @@ RELAXED_HOLD_THRESHOLD = 0.5
 # A single view's unseen side is guessed by mirroring the seen side (dexgrasp_hands.objects); a mirrored
 # copy within this of a seen point lies on a side the camera saw, and is dropped.
 UNSEEN_GAP_M = 0.01
+# A hold region is a part worth sampling grasps on alone (hold_part_cloud) with at least this many points and
+# at most this share of the cloud: a handle, a stem, a knife's grip; not a mug's body.
+HOLD_PART_MIN_POINTS = 32
+HOLD_PART_MAX_SHARE = 0.4
 
 
 class SelectionError(ValueError):
@@ -61,6 +68,7 @@ class SelectionConfig:
     free_margin_m: float = 0.015      # a hand point this close to a free part blocks it
     free_check: str = 'aligned'       # 'aligned': margin in aligned distance (in front of the part), or plain
     min_hold_fraction: float = 0.0    # task mode: share of a grasp's contact that must be on hold parts
+    preferred_hold_fraction: float = 0.0  # task mode: among feasible grasps, those with this share go first
     free_threshold: float = 0.3       # task mode: maybe free from this free score (surely: task_threshold)
 
     def __post_init__(self):
@@ -69,8 +77,9 @@ class SelectionConfig:
             raise ValueError(f'free_margin_m {self.free_margin_m}; expected >= 0')
         if not 0.0 < self.free_threshold <= 1.0:
             raise ValueError(f'free_threshold {self.free_threshold}; expected a score in (0, 1]')
-        if not 0.0 <= self.min_hold_fraction <= 1.0:
-            raise ValueError(f'min_hold_fraction {self.min_hold_fraction}; expected a share in [0, 1]')
+        for name in ('min_hold_fraction', 'preferred_hold_fraction'):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f'{name} {getattr(self, name)}; expected a share in [0, 1]')
         if self.mode not in SELECTION_MODES:
             raise ValueError(f'selection mode {self.mode!r}; expected one of {SELECTION_MODES}')
         if self.free_check not in FREE_CHECKS:
@@ -235,10 +244,11 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     then those feasible for the surely-free grade, by Chamfer distance; then the rest by (surely free points
     touched, Chamfer distance), so the first is the best compromise when no grasp is feasible
     (``Selection.keeps_free`` tells). A grasp holds a hold region when at least one contact point and
-    ``config.min_hold_fraction`` of them are on it. The grades matter because the network often ranks a
-    free part second where it is truly free (a rim, the far side of a spout): keeping those free too gained
-    on the functional benchmark, while demanding it outright left nothing to hold on a mug whose whole
-    wall is a close second for ``contain``.
+    ``config.min_hold_fraction`` of them are on it; within each of the first two groups, those with
+    ``config.preferred_hold_fraction`` of their contact on it go first. The grades matter because the
+    network often ranks a free part second where it is truly free (a rim, the far side of a spout):
+    keeping those free too gained on the functional benchmark, while demanding it outright left nothing to
+    hold on a mug whose whole wall is a close second for ``contain``.
 
     ``viewpoint`` (a single view's camera in the cloud's frame) adds the free parts of a guessed unseen
     side, the seen side mirrored about the object's middle: most failures on single views were fingers on
@@ -259,9 +269,11 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
         masks, counts, hand_points, config, unseen)
     keeps_maybe = sure.feasible & (maybe.feasible if maybe is not None else False)
     chamfer = np.where(keeps_maybe, maybe.chamfer if maybe is not None else np.inf, sure.chamfer)
+    hold_contacts = np.where(keeps_maybe, maybe.hold_contacts if maybe is not None else 0, sure.hold_contacts)
+    mostly_held = hold_contacts >= config.preferred_hold_fraction * np.maximum(counts, 1)
     with_contact = _touching(counts, config)
-    keys = np.lexsort((chamfer[with_contact], sure.touched[with_contact], ~keeps_maybe[with_contact],
-                       ~sure.feasible[with_contact]))
+    keys = np.lexsort((chamfer[with_contact], sure.touched[with_contact], ~mostly_held[with_contact],
+                       ~keeps_maybe[with_contact], ~sure.feasible[with_contact]))
     return Selection(with_contact[keys], chamfer, counts, masks, sure.hold_mask, sure.hold_contacts,
                      sure.touched, sure.free_mask, 'task', sure.relaxed, sure.holds, sure.unseen_free,
                      keeps_maybe)
@@ -304,6 +316,22 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
                                   config.aligned_gamma)
     return _Grade(free_mask, hold_mask, relaxed, chamfer, hold_contacts, holds, touched,
                   len(free_points) - int(free_mask.sum()))
+
+
+def hold_part_cloud(points: np.ndarray, hold_region: np.ndarray, max_share: float = HOLD_PART_MAX_SHARE,
+                    min_points: int = HOLD_PART_MIN_POINTS) -> np.ndarray | None:
+    """Return the points of a small hold part to sample extra candidates on, or None.
+
+    The sampler learned whole objects, so its grasps of a mug seldom keep most of their contact on the
+    handle; sampled on the handle's points alone, more of them do (and physics, on the whole object,
+    rejects those that run into the body). Only a part under ``max_share`` of the cloud is worth it: a hold
+    region that is most of the object (the body for "pour") is what the whole-cloud candidates already hold.
+    """
+    hold_region = np.asarray(hold_region, dtype=bool)
+    count = int(hold_region.sum())
+    if count < min_points or count > max_share * len(hold_region):
+        return None
+    return np.asarray(points)[hold_region]
 
 
 def _unseen_side(points, normals, viewpoint) -> tuple:
