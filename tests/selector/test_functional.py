@@ -1,4 +1,4 @@
-"""The functional benchmark's judge, objects and summaries (no physics: the judge is pure geometry)."""
+"""The functional benchmark: its judge, objects and summaries (geometry); one real case, hold sampling."""
 from pathlib import Path
 
 import numpy as np
@@ -178,3 +178,25 @@ def test_the_benchmark_command_takes_the_samplers_guidance_and_a_run_to_compare_
     assert str(guided.against) == 'out/before'
     with pytest.raises(SystemExit):
         parse_args(['--guidance', 'refine', '--guidance-scale', '-1'])
+
+
+def test_hold_sampling_samples_a_share_of_a_tasks_candidates_on_its_small_hold_part(mug):
+    """One real case (sampler, network, physics) with the true parts: a handle task gets part grasps."""
+    from dexgrasp_selector.functional import CLOUD_POINTS, FunctionalBenchmark
+    bench = FunctionalBenchmark(workers=1, best_first_candidates=16, max_validated=8,
+                                ablation=Ablation(segmentation='oracle'), hold_sampling=0.5)
+    calls = []
+    sample = bench.sampler.sample
+    bench.sampler.sample = lambda points, hand, count, **options: calls.append((len(points), count)) or \
+        sample(points, hand, count, **options)
+    try:
+        results = bench.run_case(mug, 'ezgripper', 'full', case_seed=0)
+    finally:
+        bench.close()
+    handle = int((mug.labels == SEEN_LABELS.index('grasp')).sum()) / len(mug.labels)
+    assert calls[0] == (CLOUD_POINTS, 16)                   # the whole cloud: every task's candidates
+    assert 0 < handle < 0.4 and any(count == 8 and 32 <= n < 0.4 * CLOUD_POINTS for n, count in calls[1:])
+    assert {r.task for r in results} >= {'hold_by_handle', 'pour'}
+    assert all(set(r.success) == {'task', 'paper'} for r in results)    # every task judged, both rules
+    with pytest.raises(ValueError, match='hold_sampling 1.0'):
+        FunctionalBenchmark.__init__(object.__new__(FunctionalBenchmark), hold_sampling=1.0)

@@ -5,6 +5,7 @@ only its first batch to find it. The fakes answer at once: the sampler returns f
 sphere, the affordance node a map (hold: the upper half), physics a verdict per grasp id.
 """
 from concurrent.futures import Future
+import copy
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from dexgrasp_msgs.msg import AffordanceMap
 from dexgrasp_msgs.srv import SampleGrasps, SegmentAffordance, ValidateGrasps
 from std_msgs.msg import Header
 
-from dexgrasp_hands.cloud_msgs import xyz_to_cloud
+from dexgrasp_hands.cloud_msgs import cloud_to_xyz, xyz_to_cloud
 from dexgrasp_hands.grasp_msgs import grasp_set_to_msg
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import sample_object_cloud
@@ -144,3 +145,45 @@ def test_a_plan_estimates_the_normals_of_its_cloud_once(scene, monkeypatch):
     monkeypatch.setattr(objects, 'estimate_normals', estimate)
     second, _ = _plan(scene, 'best_first', every_id)    # a new planner: estimated again, the same choice
     assert second.best.id == first.best.id
+
+
+def test_a_small_hold_part_gets_a_share_of_candidates_sampled_on_it_alone(scene):
+    points, header, sampled, _ = scene
+    cap = (points[:, 2] > 0.03).astype(np.float32)          # a handle-sized part: about a fifth of the cloud
+    affordance_map = AffordanceMap(header=header, label='hold it by the handle', threshold=0.5,
+                                   task_threshold=0.99, task='hold_by_handle', hold_labels=['grasp'],
+                                   cloud=xyz_to_cloud(points, header, {'score': cap, 'hold': cap,
+                                                                       'free': np.zeros_like(cap)}))
+
+    def sample(request):
+        grasps = copy.deepcopy(sampled)
+        grasps.grasps = grasps.grasps[:request.num_grasps]
+        return SampleGrasps.Response(success=True, grasps=grasps)
+
+    def validate(request):
+        for grasp in request.grasps.grasps:
+            grasp.quality.physics_checked = grasp.quality.physics_valid = True
+        return ValidateGrasps.Response(success=True, grasps=request.grasps,
+                                       num_valid=len(request.grasps.grasps))
+
+    def plan(share):
+        clients = {'sample': _FakeClient('/sample_grasps', SampleGrasps.Response, sample),
+                   'segment': _FakeClient('/segment_affordance', SegmentAffordance.Response,
+                                          lambda request: SegmentAffordance.Response(success=True,
+                                                                                     map=affordance_map)),
+                   'validate': _FakeClient('/validate_grasps', ValidateGrasps.Response, validate)}
+        planner = Planner(clients, PlanSettings(validate_batch=CANDIDATES, hold_sampling=share), _Logger())
+        result = planner.plan('plan-1', xyz_to_cloud(points, header), None, 'hold it by the handle', HAND,
+                              CANDIDATES, 5)
+        return result, clients['sample'].requests, clients['validate'].requests
+
+    result, requests, validated = plan(0.5)
+    whole, on_part = requests
+    assert (whole.num_grasps, whole.seed) == (CANDIDATES, 5)
+    assert (on_part.num_grasps, on_part.seed) == (CANDIDATES // 2, 6)
+    assert np.allclose(cloud_to_xyz(on_part.cloud), points[cap > 0])   # the hold part's points, same frame
+    assert on_part.cloud.header.frame_id == header.frame_id
+    assert sorted(g.id for r in validated for g in r.grasps.grasps) == list(range(CANDIDATES))  # ids unique
+    assert 'sample_hold_part' in result.timings
+    _, requests, _ = plan(0.0)
+    assert len(requests) == 1                                            # off: the whole cloud only

@@ -47,7 +47,7 @@ from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
 from .selection import contact_regions, FREE_CHECKS, hold_part_cloud, HOLD_PART_MAX_SHARE, \
-    select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+    HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
@@ -310,13 +310,13 @@ class FunctionalBenchmark:
     def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
                  max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None,
-                 hold_sampling: float = 0.0):
+                 hold_sampling: float = HOLD_SAMPLING_SHARE):
         """Load the sampler, the affordance network and the physics validator.
 
         ``guidance``: the sampler's collision guidance (``dexgrasp_sampler.guidance.GuidanceConfig``;
         default none, as ``sampler_node``). ``hold_sampling``: this share of the best-first candidates is
         sampled on the task's hold part alone when it is a small part (``selection.hold_part_cloud``), in
-        place of as many whole-cloud ones (0: all on the whole cloud, the planner's way).
+        place of as many whole-cloud ones (the planner's default; 0: all on the whole cloud).
         """
         if not 0.0 <= hold_sampling < 1.0:
             raise ValueError(f'hold_sampling {hold_sampling}; expected a share in [0, 1)')

@@ -24,6 +24,7 @@ from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_argu
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
                          JUDGE_CONTACT_M, load_results, paired_comparison,
                          modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
+from .selection import HOLD_SAMPLING_SHARE
 
 
 def parse_args(argv=None):
@@ -51,10 +52,10 @@ def parse_args(argv=None):
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
     parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
-    parser.add_argument('--hold-sampling', type=float, default=0.0, metavar='SHARE',
+    parser.add_argument('--hold-sampling', type=float, default=HOLD_SAMPLING_SHARE, metavar='SHARE',
                         help="this share of the best-first candidates is sampled on a task's small hold "
-                             "part (a handle, a stem) alone, in place of whole-cloud ones (0: none, the "
-                             "planner's way)")
+                             "part (a handle, a stem) alone, in place of whole-cloud ones (the planner's "
+                             "default; 0: none, as before)")
     add_guidance_arguments(parser, UNGUIDED)
     ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
@@ -150,6 +151,11 @@ def ablation_flags(ablation: Ablation) -> str:
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
 
+def hold_sampling_flag(share: float) -> str:
+    """Return `` --hold-sampling SHARE`` when it differs from the planner's default."""
+    return '' if share == HOLD_SAMPLING_SHARE else f' --hold-sampling {share}'
+
+
 def guidance_flags(args) -> str:
     """Return the collision-guidance flags of a guided run (none for the plain sampler)."""
     if args.guidance == 'none':
@@ -195,7 +201,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
                f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
                f'{optional_flag("against", args.against)}{guidance_flags(args)}'
-               f'{optional_flag("hold-sampling", args.hold_sampling)}')
+               f'{hold_sampling_flag(args.hold_sampling)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes and YCB scans), randomly rotated; the pipeline sees a full cloud or one camera view; '

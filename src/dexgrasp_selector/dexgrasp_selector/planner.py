@@ -19,11 +19,12 @@ import torch
 from dexgrasp_msgs.msg import Grasp, GraspArray
 from dexgrasp_msgs.srv import SampleGrasps, SegmentAffordance, ValidateGrasps
 
-from dexgrasp_hands.cloud_msgs import cloud_to_fields, cloud_to_xyz, CloudError
+from dexgrasp_hands.cloud_msgs import cloud_to_fields, cloud_to_xyz, CloudError, xyz_to_cloud
 from dexgrasp_hands.grasp_msgs import GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from .selection import select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+from .selection import hold_part_cloud, HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, \
+    SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
 POLL_S = 0.1        # how often a waiting plan looks at the graph (server count, cancel)
@@ -59,6 +60,7 @@ class PlanSettings:
     validate_batch: int = 8                 # best-first: grasps per ValidateGrasps call
     best_first_k: int = 1                   # best-first: stop once this many are valid
     max_validated: int = 256                # best-first: give up after validating this many
+    hold_sampling: float = HOLD_SAMPLING_SHARE   # best-first, task mode: share sampled on a small hold part
     viewpoint: tuple | None = None          # a single view's camera in the cloud's frame (normals face it)
 
 
@@ -213,6 +215,8 @@ class Planner:
         best_first = self.settings.validation == 'best_first'
         if best_first:          # the ranking needs the affordance map before any physics
             segmented = self._wait_segment(segment_call, started, timings, report, cancelled)
+            sampled = self._with_hold_part_grasps(request_id, cloud, points, sampled, segmented.map,
+                                                  hand_name, count, seed, cancelled, timings)
         report('validate', 0.35)
         validate_started = time.monotonic()
         if best_first:
@@ -235,6 +239,38 @@ class Planner:
         timings['total'] = time.monotonic() - started
         result.timings = timings
         return result
+
+    def _with_hold_part_grasps(self, request_id, cloud, points, sampled, affordance_map, hand_name, count,
+                               seed, cancelled, timings):
+        """Replace the last ``hold_sampling`` share of the candidates by grasps sampled on a small hold part.
+
+        The sampler learned whole objects: few of its grasps of a mug keep most of their contact on the
+        handle. Sampled on the handle's points alone, more do (physics, on the whole object, rejects those
+        that run into the body); a hold part that is most of the object gets nothing extra
+        (``selection.hold_part_cloud``). Returns ``sampled`` unchanged when there is no such part.
+        """
+        extra = int(round(self.settings.hold_sampling * count))
+        if extra == 0 or self.settings.selection.mode != 'task':
+            return sampled
+        fields = _fields_on(points, affordance_map)
+        if 'hold' not in fields:
+            return sampled
+        threshold = affordance_map.task_threshold
+        region = (fields['hold'] >= threshold) & ~(fields.get('free', np.zeros(len(points))) >= threshold)
+        part = hold_part_cloud(points, region)
+        if part is None:
+            return sampled
+        started = time.monotonic()
+        call = self._call('sample', SampleGrasps.Request(
+            request_id=request_id, cloud=xyz_to_cloud(part, cloud.header), hand=hand_name, num_grasps=extra,
+            seed=seed + 1 if seed >= 0 else seed))     # negative: random, as the request's
+        on_part = self._wait(call, self.settings.sample_timeout_s, cancelled).grasps.grasps
+        timings['sample_hold_part'] = time.monotonic() - started
+        kept = list(sampled.grasps.grasps[:count - extra])
+        for offset, grasp in enumerate(on_part):
+            grasp.id = count - extra + offset          # ids stay unique within the plan
+        sampled.grasps.grasps = kept + list(on_part)
+        return sampled
 
     def _wait_segment(self, segment_call, started, timings, report, cancelled):
         report('segment', 0.3)

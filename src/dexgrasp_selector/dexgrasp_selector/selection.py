@@ -51,6 +51,9 @@ UNSEEN_GAP_M = 0.01
 # at most this share of the cloud: a handle, a stem, a knife's grip; not a mug's body.
 HOLD_PART_MIN_POINTS = 32
 HOLD_PART_MAX_SHARE = 0.4
+# The share of a plan's candidates sampled on such a part (selector_node's hold_sampling, the benchmark's
+# --hold-sampling): measured on the functional benchmark, selector README.
+HOLD_SAMPLING_SHARE = 0.5
 
 
 class SelectionError(ValueError):

@@ -33,7 +33,7 @@ from dexgrasp_hands.ros_node import (
     cancel_topic, CANCEL_QOS, check_startup_parameters, CLOUD_TOPIC, RESULT_QOS, run_node, STATUS_TOPIC)
 from .markers import plan_markers
 from .planner import PlanError, Planner, PlanSettings, VALIDATION_MODES
-from .selection import FREE_CHECKS, SelectionConfig, SELECTION_MODES
+from .selection import FREE_CHECKS, HOLD_PART_MAX_SHARE, SelectionConfig, SELECTION_MODES
 
 EXECUTOR_THREADS = 8    # plans hold one while they wait: max_plans_in_flight stays below it
 # A burst of requests waits in the service's DDS queue until a thread takes it; at the default depth of 10 the
@@ -97,6 +97,10 @@ PARAMETERS = {
     'validate_batch': (8, _integer('best-first: grasps per physics call', 1, 1024)),
     'best_first_k': (1, _integer('best-first: valid grasps to find before stopping', 1, 1024)),
     'max_validated': (256, _integer('best-first: grasps validated at most before giving up', 1, 100000)),
+    'hold_sampling': (PlanSettings.hold_sampling, _float(
+        'best-first, task mode: this share of the candidates is sampled on the hold part alone when it is a '
+        f'small part (a handle, a stem: at most {HOLD_PART_MAX_SHARE:.0%} of the cloud), in place of as many '
+        'whole-cloud ones; 0: none', 0.0, 0.9)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
     'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
@@ -194,7 +198,8 @@ class SelectorNode(Node):
                                       free_check=value('free_check'), free_threshold=value('free_threshold')),
             viewpoint=viewpoint_of(value('single_view')),
             validation=value('validation'), validate_batch=value('validate_batch'),
-            best_first_k=value('best_first_k'), max_validated=value('max_validated'))
+            best_first_k=value('best_first_k'), max_validated=value('max_validated'),
+            hold_sampling=value('hold_sampling'))
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
