@@ -158,9 +158,12 @@ def test_a_preferred_hold_share_ranks_grasps_mostly_on_the_hold_part_first(spher
 def test_only_a_small_hold_part_is_a_cloud_to_sample_grasps_on(sphere_cloud):
     points = sphere_cloud.points
     handle = points[:, 0] < -0.035
-    assert np.array_equal(hold_part_cloud(points, handle), points[handle])
-    assert hold_part_cloud(points, points[:, 0] < 0.02) is None          # most of the object: the body
-    assert hold_part_cloud(points, points[:, 0] < -0.0499) is None       # a few points are no part
+
+    def part(hold, free=None):
+        return hold_part_cloud(points, hold.astype(np.float32), free, 0.99)
+    assert np.array_equal(part(handle), points[handle])
+    assert part(points[:, 0] < 0.02) is None          # most of the object: the body
+    assert part(points[:, 0] < -0.0499) is None       # a few points are no part
 
 
 def test_task_rule_without_free_parts_is_the_chamfer_rule_on_the_hold_region(sphere_cloud):

@@ -46,8 +46,8 @@ from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import contact_regions, FREE_CHECKS, hold_part_cloud, HOLD_PART_MAX_SHARE, \
-    HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+from .selection import contact_regions, FREE_CHECKS, hold_part_cloud, HOLD_SAMPLING_SHARE, \
+    select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
@@ -409,10 +409,11 @@ class FunctionalBenchmark:
         """
         verdicts, _ = whole
         extra = int(round(self.hold_sampling * len(verdicts.sampled)))
-        part = hold_part_cloud(cloud, segmentation.hold_region, HOLD_PART_MAX_SHARE) if extra else None
+        part = hold_part_cloud(cloud, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD) \
+            if extra else None
         if part is None:
             return whole
-        key = segmentation.hold_region.tobytes()
+        key = part.tobytes()
         if key not in part_sets:
             kept = verdicts.sampled.subset(np.arange(len(verdicts.sampled) - extra))
             on_part = self.sampler.sample(part, hand, extra, seed=case_seed + 1,

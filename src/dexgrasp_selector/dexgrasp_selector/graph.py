@@ -79,16 +79,30 @@ class Graph:
     def stop(self, timeout_s: float = 10.0) -> None:
         """SIGINT every node (rclpy shuts down cleanly on it), then SIGKILL whatever is left."""
         for _, process, _ in self.processes:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGINT)
+            _interrupt(process)
         deadline = time.monotonic() + timeout_s
         for _, process, log in self.processes:
-            try:
-                process.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait()
+            _reap(process, deadline - time.monotonic())
             log.close()
+
+
+def stop_process(process, timeout_s: float = 10.0) -> None:
+    """Stop one node's process group as ``Graph.stop`` does: SIGINT, SIGKILL after ``timeout_s``."""
+    _interrupt(process)
+    _reap(process, timeout_s)
+
+
+def _interrupt(process) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+
+
+def _reap(process, timeout_s: float) -> None:
+    try:
+        process.wait(timeout=max(0.1, timeout_s))
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
 
 
 def wait_for_services(node, services, timeout_s: float, graph: Graph) -> None:

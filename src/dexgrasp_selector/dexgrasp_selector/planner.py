@@ -255,9 +255,7 @@ class Planner:
         fields = _fields_on(points, affordance_map)
         if 'hold' not in fields:
             return sampled
-        threshold = affordance_map.task_threshold
-        region = (fields['hold'] >= threshold) & ~(fields.get('free', np.zeros(len(points))) >= threshold)
-        part = hold_part_cloud(points, region)
+        part = hold_part_cloud(points, fields['hold'], fields.get('free'), affordance_map.task_threshold)
         if part is None:
             return sampled
         started = time.monotonic()

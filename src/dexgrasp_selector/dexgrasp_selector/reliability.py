@@ -574,18 +574,6 @@ def restart_node(runner: Runner, name: str, timeout_s: float = 300.0) -> None:
     runner.wait_for_servers(timeout_s)
 
 
-def _stop_process(process, grace_s: float = 30.0) -> None:
-    """End ``process`` if it still runs: SIGINT, then SIGKILL after ``grace_s``."""
-    if process.poll() is not None:
-        return
-    process.send_signal(signal.SIGINT)
-    try:
-        process.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-
-
 def _plan_request(points: np.ndarray, hand: str = 'allegro', candidates: int = 8, seed: int = 0):
     from dexgrasp_msgs.srv import PlanFunctionalGrasp
     from std_msgs.msg import Header
@@ -808,9 +796,9 @@ class RunningGraph:
 
     def restart(self, name: str) -> None:
         """Start node ``name`` again (after it was stopped or killed), its log in ``<name>_restarted.log``."""
-        from .graph import NAMESPACE, NODES, node_executable
+        from .graph import NAMESPACE, NODES, node_executable, stop_process
         package = dict((executable, package) for package, executable in NODES)[name]
-        _stop_process(self.process(name))       # a check that failed before its kill leaves the old one up
+        stop_process(self.process(name), 30.0)  # a check that failed before its kill leaves the old one up
         arguments = [str(node_executable(package, name)), '--ros-args', '-r', f'__ns:={NAMESPACE}']
         arguments += self._extra.get(name, [])
         log = open(self.log_dir / f'{name}_restarted.log', 'w')

@@ -321,16 +321,21 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
                   len(free_points) - int(free_mask.sum()))
 
 
-def hold_part_cloud(points: np.ndarray, hold_region: np.ndarray, max_share: float = HOLD_PART_MAX_SHARE,
+def hold_part_cloud(points: np.ndarray, hold_scores: np.ndarray, free_scores: np.ndarray | None,
+                    region_threshold: float, max_share: float = HOLD_PART_MAX_SHARE,
                     min_points: int = HOLD_PART_MIN_POINTS) -> np.ndarray | None:
     """Return the points of a small hold part to sample extra candidates on, or None.
+
+    The hold part is the task rule's (``select_task_grasp``, surely-free grade): points scoring a hold label
+    at ``region_threshold`` and no free label at it.
 
     The sampler learned whole objects, so its grasps of a mug seldom keep most of their contact on the
     handle; sampled on the handle's points alone, more of them do (and physics, on the whole object,
     rejects those that run into the body). Only a part under ``max_share`` of the cloud is worth it: a hold
     region that is most of the object (the body for "pour") is what the whole-cloud candidates already hold.
     """
-    hold_region = np.asarray(hold_region, dtype=bool)
+    free = np.zeros(len(points)) if free_scores is None else np.asarray(free_scores)
+    hold_region = (np.asarray(hold_scores) >= region_threshold) & ~(free >= region_threshold)
     count = int(hold_region.sum())
     if count < min_points or count > max_share * len(hold_region):
         return None
