@@ -14,6 +14,10 @@ fullset        time + object + mask + hand class + hand cloud with finger labels
 """
 from dataclasses import asdict, dataclass, field, fields, replace
 
+# The values of a hold-mask model's object channel (ModelConfig.use_hold_mask): hold near these points,
+# keep away from these, or no region (the plain sampler's question).
+HOLD, KEEP_AWAY, ANY = 1.0, -1.0, 0.0
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -34,6 +38,9 @@ class ModelConfig:
     use_class: bool = True
     use_hand_cloud: bool = True
     use_finger_labels: bool = True
+    # a fourth object channel, the hold region (dataset.hold_masks): HOLD on the points the hand should
+    # stay near, KEEP_AWAY on the others; ANY everywhere asks for any grasp. Not a Table 1 ablation.
+    use_hold_mask: bool = False
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,11 @@ class TrainConfig:
     log_every: int = 25
     object_cloud_seed: int = 0
     init_from: str = ''               # warm start: weights and normalizer of this checkpoint, fresh optimizer
+    # hold-mask models (ModelConfig.use_hold_mask): this share of a batch sees a hold region (the object
+    # points within a radius drawn from hold_radius_m of the posed hand), the rest an empty one
+    hold_mask_share: float = 0.8
+    hold_radius_m: tuple = (0.005, 0.04)
+    hold_lr: float = 2e-3             # the region embedding's learning rate (new weights on a trained net)
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,12 @@
 Reads ``dexgrasp_dataset.dataset.load_dataset`` (validated ``valid`` grasps by default). Development runs
 may add unvalidated shards (``include_unvalidated``) or even the grasps that failed the geometric
 pre-filter (``raw_unfiltered``); both flags end up in the checkpoint's ``data`` record.
+
+A hold-mask model (``ModelConfig.use_hold_mask``) also sees, per grasp, a hold region on its object cloud:
+the points within a random radius of the posed hand are ``HOLD``, the others ``KEEP_AWAY`` (``hold_masks``),
+so at sampling time a region asks for a grasp near its points and away from the others.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import hashlib
 from pathlib import Path
 
@@ -13,10 +17,11 @@ import torch
 
 from dexgrasp_dataset.dataset import DATASET_VERSION, INDEX_NAME, load_dataset, read_index
 from dexgrasp_hands.grasp_set import GraspSet
+from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, HAND_NAMES
 from dexgrasp_hands.objects import load_object, multidex_split, sample_object_cloud
 
-from .config import TrainConfig
+from .config import ANY, HOLD, KEEP_AWAY, TrainConfig
 from .hand_cloud import hand_model
 from .model.pointnet import fps_order
 
@@ -33,6 +38,7 @@ class TrainingData:
     object_names: list
     object_clouds: np.ndarray      # (n_objects, P, 3), centred object frame, FPS order
     info: dict                     # what data this is (goes into the checkpoint)
+    hand_distance: np.ndarray | None = None   # (N, P) float16: each cloud point's distance to the posed hand
 
     def __len__(self) -> int:
         """Return the number of grasps."""
@@ -57,6 +63,40 @@ class TrainingData:
         if object_neighbours is not None:
             batch['object_neighbours'] = [level[objects.to(level.device)] for level in object_neighbours]
         return batch
+
+    def hold_masks(self, index: np.ndarray, rng: np.random.Generator, share: float, radius_m: tuple):
+        """Return (B, P) float32 hold regions of grasps ``index`` (``HOLD``, ``KEEP_AWAY``, ``ANY``).
+
+        A ``share`` of them mark the points within a radius (uniform in ``radius_m``) of the posed hand
+        ``HOLD`` and the others ``KEEP_AWAY``; the rest are ``ANY`` everywhere (no region: any grasp).
+        """
+        if self.hand_distance is None:
+            raise ValueError('hold masks need hand_distance (with_hand_distances)')
+        radius = rng.uniform(*radius_m, size=(len(index), 1))
+        near = self.hand_distance[index].astype(np.float32) < radius
+        regions = np.where(near, HOLD, KEEP_AWAY).astype(np.float32)
+        return np.where(rng.random((len(index), 1)) < share, regions, ANY).astype(np.float32)
+
+    def with_hand_distances(self, n_hand_points: int = 1024, chunk: int = 256) -> 'TrainingData':
+        """Return this data with ``hand_distance`` filled: every cloud point to the grasp's posed hand."""
+        distances = np.empty((len(self), self.object_clouds.shape[1]), np.float16)
+        for class_id in np.unique(self.hand_class):
+            model = HandModel(HAND_NAMES[int(class_id)], n_surface_points=n_hand_points, seed=0)
+            rows = np.flatnonzero(self.hand_class == class_id)
+            for start in range(0, len(rows), chunk):
+                part = rows[start:start + chunk]
+                distances[part] = self._hand_distance(model, part)
+        return replace(self, hand_distance=distances)
+
+    @torch.no_grad()
+    def _hand_distance(self, model, rows) -> np.ndarray:
+        h = torch.as_tensor(self.h[rows], dtype=torch.float32)
+        config = torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + model.dof]], dim=1)
+        hand = model.surface_cloud(config).points                                   # canonical frame
+        rotation = torch.as_tensor(self.rotation[rows], dtype=torch.float32)
+        clouds = torch.as_tensor(self.object_clouds[self.object_index[rows]], dtype=torch.float32)
+        clouds = torch.einsum('bji,bnj->bni', rotation, clouds)                    # R^T p, as in batch()
+        return torch.cdist(clouds, hand).amin(dim=2).numpy()
 
 
 def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:

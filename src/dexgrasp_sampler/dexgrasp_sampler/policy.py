@@ -5,6 +5,8 @@ rotation is the identity there. ``compute_loss`` gets batches already in that fr
 the object cloud by R^T per grasp); ``predict`` draws a random rotation R per grasp, rotates the object
 cloud by R^T, denoises h = (t', theta) and returns the grasp rotated back: (R, R t', theta).
 """
+from typing import NamedTuple
+
 import torch
 from torch import nn
 
@@ -18,6 +20,18 @@ from .model.normalizer import PoseNormalizer
 from .scheduler import NoiseScheduler
 
 SAMPLER_KINDS = ('ddim', 'ddpm')
+
+
+class RegionGuidance(NamedTuple):
+    """Classifier-free guidance towards a hold region: eps = eps(no region) + w (eps(region) - eps(none)).
+
+    A hold-mask model fine-tuned from the whole-object one follows its region only weakly (the noise
+    loss barely rewards where the hand goes); a weight w > 1 amplifies what it learned.
+    """
+
+    with_region: object         # the denoiser's ObjectCondition with the region
+    without: object             # and without (ANY)
+    weight: float
 
 
 def random_rotations(n: int, generator: torch.Generator | None = None, dtype=torch.float32) -> torch.Tensor:
@@ -67,7 +81,8 @@ class MultiHandDiffuser(nn.Module):
 
         batch: ``h`` (B, 27) canonical poses (metres, radians), ``mask`` (B, 27), ``hand_class`` (B,),
         ``object_points`` (B, N, 3) in the same rotated frame, FPS order; optional ``object_neighbours``
-        (the object encoder's k-NN indices, see ``TrainingData.batch``). Padded entries of ``h`` play no
+        (the object encoder's k-NN indices, see ``TrainingData.batch``), ``object_hold`` (B, N) (a hold-mask
+        model's hold regions). Padded entries of ``h`` play no
         role.
         """
         mask, hand_class = batch['mask'], batch['hand_class']
@@ -76,7 +91,8 @@ class MultiHandDiffuser(nn.Module):
         timesteps = torch.randint(0, self.scheduler.n_steps, (len(x0),), generator=generator).to(device)
         noise = torch.randn(x0.shape, generator=generator).to(device) * mask
         x_t = self.scheduler.add_noise(x0, noise, timesteps) * mask
-        condition = self.network.object_condition(batch['object_points'], batch.get('object_neighbours'))
+        condition = self.network.object_condition(batch['object_points'], batch.get('object_neighbours'),
+                                                  batch.get('object_hold'))
         hand_points = self._hand_points(x_t, hand_class)
         eps = self.network(x_t, timesteps, mask, hand_class, condition, hand_points)
         return (mask * (eps - noise).abs()).sum() / mask.sum()
@@ -89,7 +105,9 @@ class MultiHandDiffuser(nn.Module):
         optional ``sampler`` ('ddim' | 'ddpm', default 'ddim'), ``steps`` (DDIM steps, default 10),
         ``generator`` (torch.Generator on the CPU, for determinism), ``rotation`` (n, 3, 3) to use
         instead of random ones; ``guidance`` (a ``guidance.GuidanceConfig``, default unguided) with
-        ``object_normals`` (N, 3), outward unit normals of ``object_points`` (needed when guided). Returns
+        ``object_normals`` (N, 3), outward unit normals of ``object_points`` (needed when guided);
+        ``object_hold`` (N,) or (n, N): a hold-mask model's hold region, one for all or one per grasp, with
+        ``hold_weight`` (default 1: the model as trained; > 1: ``RegionGuidance``). Returns
         ``rotation`` (n, 3, 3), ``translation`` (n, 3), ``theta`` (n, dof) in the object frame,
         ``h_canonical`` (n, 27) and ``hand``.
         """
@@ -110,7 +128,13 @@ class MultiHandDiffuser(nn.Module):
         # the n rotated copies of the cloud have the same k-NN: one search on the cloud as given
         neighbours = self.network.object_encoder.neighbours(object_points.unsqueeze(0))
         rotated = rotate_into_grasp_frame(object_points, rotation)
-        condition = self.network.object_condition(rotated, neighbours)
+        hold = obs.get('object_hold')
+        if hold is not None:
+            hold = torch.as_tensor(hold, dtype=torch.float32, device=device).expand(n, len(object_points))
+        condition = self.network.object_condition(rotated, neighbours, hold)
+        weight = float(obs.get('hold_weight', 1.0))
+        if hold is not None and weight != 1.0:
+            condition = RegionGuidance(condition, self.network.object_condition(rotated, neighbours), weight)
         guidance = self._guidance(obs, spec, rotation, object_points)
         x = torch.randn((n, mask.shape[1]), generator=generator).to(device) * mask
         if kind == 'ddpm':
@@ -150,4 +174,9 @@ class MultiHandDiffuser(nn.Module):
 
     def _eps(self, x, t: int, mask, hand_class, condition):
         timesteps = torch.full((len(x),), t, dtype=torch.long, device=x.device)
-        return self.network(x, timesteps, mask, hand_class, condition, self._hand_points(x, hand_class))
+        hand_points = self._hand_points(x, hand_class)
+        if isinstance(condition, RegionGuidance):
+            with_region = self.network(x, timesteps, mask, hand_class, condition.with_region, hand_points)
+            without = self.network(x, timesteps, mask, hand_class, condition.without, hand_points)
+            return without + condition.weight * (with_region - without)
+        return self.network(x, timesteps, mask, hand_class, condition, hand_points)

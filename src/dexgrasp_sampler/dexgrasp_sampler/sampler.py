@@ -18,6 +18,7 @@ from dexgrasp_hands.assets import package_file
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_specs import hand_spec
 
+from .config import HOLD, KEEP_AWAY
 from .guidance import GuidanceConfig, UNGUIDED
 from .hand_cloud import hand_model
 from .model.pointnet import fps_order
@@ -47,8 +48,11 @@ def torch_seed(seed: int) -> int:
     return (seed ^ (seed >> 32)) & 0xFFFFFFFF
 
 
-def prepare_cloud(points: np.ndarray, n_points: int):
-    """Return (FPS-downsampled cloud (n_points, 3) centred, centre (3,)) of points (N, 3) in any frame."""
+def prepare_cloud(points: np.ndarray, n_points: int, with_index: bool = False):
+    """Return (FPS-downsampled cloud (n_points, 3) centred, centre (3,)) of points (N, 3) in any frame.
+
+    ``with_index``: also the indices (n_points,) of the kept points into ``points``.
+    """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) == 0:
         raise SampleRequestError('cloud has 0 points; need at least 1')
@@ -56,7 +60,9 @@ def prepare_cloud(points: np.ndarray, n_points: int):
         raise SampleRequestError('cloud has NaN or inf coordinates')
     centre = (points.min(axis=0) + points.max(axis=0)) / 2
     centred = points - centre
-    return centred[fps_order(centred, n_points)].astype(np.float32), centre
+    index = fps_order(centred, n_points)
+    cloud = centred[index].astype(np.float32)
+    return (cloud, centre, index) if with_index else (cloud, centre)
 
 
 @dataclass
@@ -99,21 +105,28 @@ class GraspSampler:
 
     def sample(self, points: np.ndarray, hand: str, num_grasps: int, sampler: str = 'ddim', steps: int = 10,
                seed: int | None = None, object_name: str = '', frame_id: str = '',
-               cloud_size: int | None = None, guidance: GuidanceConfig = UNGUIDED) -> SampleResult:
+               cloud_size: int | None = None, guidance: GuidanceConfig = UNGUIDED,
+               hold: np.ndarray | None = None, hold_weight: float = 1.0) -> SampleResult:
         """Sample ``num_grasps`` grasps for a cloud (N, 3) in any frame; grasps come back in that frame.
 
         ``guidance``: collision guidance (``guidance.GuidanceConfig``; default none, the plain sampler).
+        ``hold`` (N,) bool: the part of the cloud to hold (a hold-mask checkpoint only: ``HOLD`` there,
+        ``KEEP_AWAY`` elsewhere), followed with classifier-free guidance weight ``hold_weight``
+        (``policy.RegionGuidance``; 1: none).
         """
         started = time.perf_counter()
         name = self.check_request(hand, num_grasps, sampler, steps)
         if guidance.guides_steps and sampler != 'ddim':
             raise SampleRequestError(f'guidance {guidance.mode!r} guides DDIM steps; sampler is {sampler!r} '
                                      "(use guidance 'refine' or 'none' with ddpm)")
-        cloud, centre = prepare_cloud(points, cloud_size or self.config.model.object_points)
+        cloud, centre, index = prepare_cloud(points, cloud_size or self.config.model.object_points, True)
         generator = torch.Generator()
         generator.manual_seed(torch_seed(seed) if seed is not None and seed >= 0 else torch.seed() % 2 ** 32)
         obs = {'object_points': cloud, 'hand': name, 'num_grasps': int(num_grasps), 'sampler': sampler,
                'steps': int(steps), 'generator': generator, 'guidance': guidance}
+        if hold is not None:
+            obs['object_hold'] = self._hold_region(points, hold, index)
+            obs['hold_weight'] = hold_weight
         if guidance.active:
             from dexgrasp_hands.objects import estimate_normals
             obs['object_normals'] = estimate_normals(cloud)
@@ -124,3 +137,15 @@ class GraspSampler:
         pregrasp = hand_model(name).pregrasp_theta(theta.float()).double().numpy()
         grasps = GraspSet(name, rotation, translation, theta.numpy(), object_name, frame_id)
         return SampleResult(grasps, time.perf_counter() - started, pregrasp)
+
+    def _hold_region(self, points, hold, index) -> np.ndarray:
+        if not self.config.model.use_hold_mask:
+            raise SampleRequestError(f'checkpoint {self.checkpoint.name} has no hold mask; a hold region '
+                                     'needs a hold-mask checkpoint (train_sampler --hold-mask)')
+        hold = np.asarray(hold, dtype=bool).reshape(-1)
+        if len(hold) != len(np.asarray(points).reshape(-1, 3)):
+            raise SampleRequestError(f'hold mask has {len(hold)} entries for {len(points)} points')
+        kept = hold[index]
+        if not kept.any():
+            raise SampleRequestError('hold mask is empty on the downsampled cloud; need at least one point')
+        return np.where(kept, HOLD, KEEP_AWAY).astype(np.float32)

@@ -133,11 +133,48 @@ def read_warm_start(config: SamplerConfig, device='cpu') -> dict | None:
         raise ValueError(f'--init-from {path}: no such checkpoint')
     state = read_checkpoint(path, device)
     theirs = SamplerConfig.from_dict(state['config'])
+    if config.model.use_hold_mask and not theirs.model.use_hold_mask:   # gains the channel: widened_weights
+        theirs = replace(theirs, model=replace(theirs.model, use_hold_mask=True))
     differing = [name for name in ('ablation', 'model', 'diffusion')
                  if getattr(theirs, name) != getattr(config, name)]
     if differing:
         raise ValueError(f'--init-from {path}: its {", ".join(differing)} config differs from this run\'s')
     return state
+
+
+def widened_weights(weights: dict, policy) -> dict:
+    """Return a warm start's weights shaped for ``policy``: what it lacks (a hold mask's parts) is new.
+
+    A layer whose input grew by new feature columns keeps its old columns; the new ones are drawn at the
+    old ones' scale (seeded). An all-zero input (no hold region) then gives exactly the old model, and a
+    region moves the features from the first step, so training learns to use it (zero columns learned
+    too slowly to matter in 1500 iterations). Layers the warm start has not (the region embedding) keep
+    ``policy``'s initialization, whose zero output also leaves the old model as it was.
+    """
+    ours = policy.state_dict()
+    out = {key: value for key, value in ours.items() if key not in weights}
+    out.update(weights)
+    generator = torch.Generator().manual_seed(0)
+    for key, value in weights.items():
+        target = ours.get(key)
+        if target is not None and value.dim() == 2 and target.shape[0] == value.shape[0] \
+                and target.shape[1] > value.shape[1]:
+            shape = (value.shape[0], target.shape[1] - value.shape[1])
+            new = torch.randn(shape, generator=generator, dtype=value.dtype) * float(value.std())
+            out[key] = torch.cat([value, new.to(value.device)], dim=1)
+    return out
+
+
+def parameter_groups(network, tc: TrainConfig) -> list:
+    """Adam's parameter groups: the hold region's embedding at ``tc.hold_lr``, the rest at ``tc.lr``.
+
+    Warm-started at the base rate, the region embedding's weights grew to about a thirtieth of the others' in
+    1000 iterations and the samples did not follow the region yet.
+    """
+    named = list(network.named_parameters())
+    region = [p for name, p in named if name.startswith('region_mlp.')]
+    rest = [p for name, p in named if not name.startswith('region_mlp.')]
+    return [{'params': rest}] + ([{'params': region, 'lr': tc.hold_lr}] if region else [])
 
 
 def _warm_start_record(path, state: dict) -> dict:
@@ -162,9 +199,11 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     if data is None:
         from .dataset import load_training_data
         data = load_training_data(tc, config.model.object_points)
+    if config.model.use_hold_mask and data.hand_distance is None:
+        data = data.with_hand_distances()
     policy = MultiHandDiffuser(config, fitted_normalizer(data)).to(device)
     ema = copy.deepcopy(policy).requires_grad_(False)
-    optimizer = torch.optim.Adam(policy.network.parameters(), lr=tc.lr)
+    optimizer = torch.optim.Adam(parameter_groups(policy.network, tc), lr=tc.lr)
     start = 0
     latest = out_dir / 'latest.pt'
     resuming = resume and latest.exists()
@@ -176,7 +215,7 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
         extra['init_from'] = _warm_start_record(tc.init_from, warm)
     if warm is not None and not resuming:      # a resumed run has its own weights in latest.pt
         # the EMA weights become both the trained and the averaged model; the normalizer comes with them
-        weights = warm['ema'] if 'ema' in warm else warm['model']
+        weights = widened_weights(warm['ema'] if 'ema' in warm else warm['model'], policy)
         policy.load_state_dict(weights)
         ema.load_state_dict(weights)
     if resuming:
@@ -205,7 +244,11 @@ def train(config: SamplerConfig, out_dir, device='cpu', resume: bool = False,
     for iteration in range(start + 1, tc.n_iterations + 1):
         index = rng.integers(0, len(data), per_rank)
         policy.loss_generator = generator
-        loss = model(data.batch(index, device, neighbours))   # through the DDP wrapper: gradients all-reduced
+        batch = data.batch(index, device, neighbours)
+        if config.model.use_hold_mask:
+            batch['object_hold'] = torch.as_tensor(
+                data.hold_masks(index, rng, tc.hold_mask_share, tc.hold_radius_m)).to(device)
+        loss = model(batch)   # through the DDP wrapper: gradients all-reduced
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -268,6 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--schedule', default=DiffusionConfig.schedule, choices=('cosine', 'linear'))
     parser.add_argument('--width', type=int, default=ModelConfig.width)
     parser.add_argument('--layers', type=int, default=ModelConfig.n_layers)
+    parser.add_argument('--hold-mask', action='store_true',
+                        help='a hold-mask model (hold sampling): the object points carry a hold region')
+    parser.add_argument('--hold-mask-share', type=float, default=TrainConfig.hold_mask_share,
+                        help='share of a batch that sees a hold region (the rest: an empty one)')
     parser.add_argument('--device', default='cpu', help="'cpu' (default) or 'cuda'")
     parser.add_argument('--threads', type=int, default=1, help='torch threads per process on the CPU')
     parser.add_argument('--out', type=Path, default=Path('out/sampler/train'))
@@ -284,10 +331,14 @@ def config_from_args(args) -> SamplerConfig:
                                raw_unfiltered=args.raw_unfiltered, lr=args.lr, batch_size=args.batch_size,
                                n_iterations=args.iterations, ema_decay=args.ema_decay, seed=args.seed,
                                checkpoint_every=args.checkpoint_every,
-                               init_from=str(args.init_from) if args.init_from else '')
+                               init_from=str(args.init_from) if args.init_from else '',
+                               hold_mask_share=args.hold_mask_share)
     model = replace(ModelConfig(), width=args.width, n_layers=args.layers)
     diffusion = DiffusionConfig(n_steps=args.diffusion_steps, schedule=args.schedule)
-    return ablation_config(args.ablation, model, diffusion, train_config)
+    config = ablation_config(args.ablation, model, diffusion, train_config)
+    if args.hold_mask:
+        config = replace(config, model=replace(config.model, use_hold_mask=True))
+    return config
 
 
 def main(argv=None) -> int:

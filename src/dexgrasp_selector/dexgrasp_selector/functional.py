@@ -46,8 +46,8 @@ from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import contact_regions, FREE_CHECKS, hold_part_cloud, HOLD_SAMPLING_SHARE, \
-    select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+from .selection import contact_regions, FREE_CHECKS, hold_part_mask, HOLD_PART_MAX_SHARE, \
+    HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
@@ -310,17 +310,22 @@ class FunctionalBenchmark:
     def __init__(self, physics: str = 'mesh', candidates: int = 0, seed: int = 0, workers: int = 2,
                  affordance_checkpoint=None, best_first_candidates: int = 256, batch: int = 8,
                  max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None,
-                 hold_sampling: float = HOLD_SAMPLING_SHARE):
+                 hold_sampling: float = HOLD_SAMPLING_SHARE,
+                 hold_part_max_share: float = HOLD_PART_MAX_SHARE, hold_sampler=None,
+                 hold_weight: float = 1.0):
         """Load the sampler, the affordance network and the physics validator.
 
         ``guidance``: the sampler's collision guidance (``dexgrasp_sampler.guidance.GuidanceConfig``;
         default none, as ``sampler_node``). ``hold_sampling``: this share of the best-first candidates is
         sampled on the task's hold part alone when it is a small part (``selection.hold_part_cloud``), in
-        place of as many whole-cloud ones (the planner's default; 0: all on the whole cloud).
+        place of as many whole-cloud ones (the planner's default; 0: all on the whole cloud);
+        ``hold_part_max_share``: the largest share of the cloud a hold part may be to be sampled on.
+        ``hold_sampler``: a hold-mask checkpoint; the part's grasps are then sampled on the whole cloud
+        with the part as the hold region, guidance weight ``hold_weight`` (``GraspSampler.sample``).
         """
         if not 0.0 <= hold_sampling < 1.0:
             raise ValueError(f'hold_sampling {hold_sampling}; expected a share in [0, 1)')
-        self.hold_sampling = hold_sampling
+        self.hold_sampling, self.hold_part_max_share = hold_sampling, hold_part_max_share
         from dexgrasp_physics.params import PhysicsParams
         from dexgrasp_physics.validator import PhysicsValidator
         from dexgrasp_sampler.guidance import UNGUIDED
@@ -330,6 +335,8 @@ class FunctionalBenchmark:
         self.best_first_candidates, self.batch = best_first_candidates, batch
         self.max_validated = max_validated
         self.sampler = GraspSampler(device='cpu')
+        self.hold_sampler = GraspSampler(hold_sampler, device='cpu') if hold_sampler else None
+        self.hold_weight = hold_weight
         self.segmenter = AffordanceSegmenter(affordance_checkpoint)
         self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
         self.tasks = load_task_table()
@@ -409,15 +416,20 @@ class FunctionalBenchmark:
         """
         verdicts, _ = whole
         extra = int(round(self.hold_sampling * len(verdicts.sampled)))
-        part = hold_part_cloud(cloud, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD) \
-            if extra else None
+        part = hold_part_mask(segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD,
+                              self.hold_part_max_share) if extra else None
         if part is None:
             return whole
         key = part.tobytes()
         if key not in part_sets:
             kept = verdicts.sampled.subset(np.arange(len(verdicts.sampled) - extra))
-            on_part = self.sampler.sample(part, hand, extra, seed=case_seed + 1,
-                                          guidance=self.guidance).grasps
+            if self.hold_sampler is not None:
+                on_part = self.hold_sampler.sample(cloud, hand, extra, seed=case_seed + 1,
+                                                   guidance=self.guidance, hold=part,
+                                                   hold_weight=self.hold_weight).grasps
+            else:
+                on_part = self.sampler.sample(cloud[part], hand, extra, seed=case_seed + 1,
+                                              guidance=self.guidance).grasps
             candidates = GraspSet.concatenate([kept, on_part])
             part_sets[key] = (_Verdicts(self, obj, cloud, candidates), self.posed(hand, candidates, 512))
         return part_sets[key]

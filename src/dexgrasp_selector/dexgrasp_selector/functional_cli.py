@@ -24,7 +24,7 @@ from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_argu
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
                          JUDGE_CONTACT_M, load_results, paired_comparison,
                          modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
-from .selection import HOLD_SAMPLING_SHARE
+from .selection import HOLD_PART_MAX_SHARE, HOLD_SAMPLING_SHARE
 
 
 def parse_args(argv=None):
@@ -56,6 +56,16 @@ def parse_args(argv=None):
                         help="this share of the best-first candidates is sampled on a task's small hold "
                              "part (a handle, a stem) alone, in place of whole-cloud ones (the planner's "
                              "default; 0: none, as before)")
+    parser.add_argument('--hold-part-max-share', type=float, default=HOLD_PART_MAX_SHARE, metavar='SHARE',
+                        help='hold sampling only on a hold part at most this share of the cloud (1: also a '
+                             "mug's body for 'pour')")
+    parser.add_argument('--hold-sampler', default=None, metavar='CHECKPOINT',
+                        help="hold sampling with this hold-mask checkpoint: the part's grasps are sampled "
+                             'on the whole cloud with the part as the hold region (default: on the part '
+                             'alone)')
+    parser.add_argument('--hold-weight', type=float, default=1.0,
+                        help='with --hold-sampler: classifier-free guidance weight towards the part '
+                             '(1: none)')
     add_guidance_arguments(parser, UNGUIDED)
     ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
@@ -105,7 +115,9 @@ def main(argv=None) -> int:
     bench = FunctionalBenchmark(args.physics, args.validate_all, args.seed, args.workers,
                                 args.affordance_checkpoint, args.best_first_candidates,
                                 ablation=args.ablation, guidance=args.guidance_config,
-                                hold_sampling=args.hold_sampling)
+                                hold_sampling=args.hold_sampling,
+                                hold_part_max_share=args.hold_part_max_share, hold_sampler=args.hold_sampler,
+                                hold_weight=args.hold_weight)
     started = time.time()
     renders = []
     try:
@@ -151,9 +163,10 @@ def ablation_flags(ablation: Ablation) -> str:
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
 
-def hold_sampling_flag(share: float) -> str:
-    """Return `` --hold-sampling SHARE`` when it differs from the planner's default."""
-    return '' if share == HOLD_SAMPLING_SHARE else f' --hold-sampling {share}'
+def hold_sampling_flag(share: float, max_share: float = HOLD_PART_MAX_SHARE) -> str:
+    """Return the hold-sampling flags that differ from the planner's defaults."""
+    flags = '' if share == HOLD_SAMPLING_SHARE else f' --hold-sampling {share}'
+    return flags + ('' if max_share == HOLD_PART_MAX_SHARE else f' --hold-part-max-share {max_share}')
 
 
 def guidance_flags(args) -> str:
@@ -201,7 +214,9 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
                f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
                f'{optional_flag("against", args.against)}{guidance_flags(args)}'
-               f'{hold_sampling_flag(args.hold_sampling)}')
+               f'{hold_sampling_flag(args.hold_sampling, args.hold_part_max_share)}'
+               f'{optional_flag("hold-sampler", args.hold_sampler)}'
+               f'{optional_flag("hold-weight", args.hold_weight if args.hold_weight != 1.0 else None)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes and YCB scans), randomly rotated; the pipeline sees a full cloud or one camera view; '

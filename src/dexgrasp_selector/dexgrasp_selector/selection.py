@@ -326,20 +326,29 @@ def hold_part_cloud(points: np.ndarray, hold_scores: np.ndarray, free_scores: np
                     min_points: int = HOLD_PART_MIN_POINTS) -> np.ndarray | None:
     """Return the points of a small hold part to sample extra candidates on, or None.
 
-    The hold part is the task rule's (``select_task_grasp``, surely-free grade): points scoring a hold label
-    at ``region_threshold`` and no free label at it.
-
     The sampler learned whole objects, so its grasps of a mug seldom keep most of their contact on the
     handle; sampled on the handle's points alone, more of them do (and physics, on the whole object,
-    rejects those that run into the body). Only a part under ``max_share`` of the cloud is worth it: a hold
-    region that is most of the object (the body for "pour") is what the whole-cloud candidates already hold.
+    rejects those that run into the body). The part is ``hold_part_mask``'s.
     """
-    free = np.zeros(len(points)) if free_scores is None else np.asarray(free_scores)
+    mask = hold_part_mask(hold_scores, free_scores, region_threshold, max_share, min_points)
+    return None if mask is None else np.asarray(points)[mask]
+
+
+def hold_part_mask(hold_scores: np.ndarray, free_scores: np.ndarray | None, region_threshold: float,
+                   max_share: float = HOLD_PART_MAX_SHARE, min_points: int = HOLD_PART_MIN_POINTS):
+    """Return the mask (N,) of the hold part worth sampling extra candidates on, or None.
+
+    The hold part is the task rule's (``select_task_grasp``, surely-free grade): points scoring a hold label
+    at ``region_threshold`` and no free label at it. Only a part of at least ``min_points`` and at most
+    ``max_share`` of the cloud is worth it: a hold region that is most of the object (the body for "pour")
+    is what the whole-cloud candidates already hold.
+    """
+    free = np.zeros(len(hold_scores)) if free_scores is None else np.asarray(free_scores)
     hold_region = (np.asarray(hold_scores) >= region_threshold) & ~(free >= region_threshold)
     count = int(hold_region.sum())
     if count < min_points or count > max_share * len(hold_region):
         return None
-    return np.asarray(points)[hold_region]
+    return hold_region
 
 
 def _unseen_side(points, normals, viewpoint) -> tuple:

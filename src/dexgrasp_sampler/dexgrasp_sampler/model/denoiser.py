@@ -6,6 +6,7 @@ posed at h_t, finger labels as a fourth channel). The pose feature then cross-at
 and to the hand tokens, block after block.
 """
 import math
+from typing import NamedTuple
 
 import torch
 from torch import nn
@@ -13,7 +14,7 @@ import torch.nn.functional as F
 
 from dexgrasp_hands.hand_specs import HAND_NAMES, POSE_DIM
 
-from ..config import ModelConfig
+from ..config import ANY, HOLD, ModelConfig
 from .pointnet import mlp, PointCloudEncoder
 
 
@@ -23,6 +24,34 @@ def timestep_features(timesteps: torch.Tensor, width: int) -> torch.Tensor:
     frequencies = torch.exp(-math.log(10000.0) * torch.arange(half, device=timesteps.device) / half)
     angles = timesteps.float().unsqueeze(1) * frequencies.unsqueeze(0)
     return torch.cat([angles.sin(), angles.cos()], dim=1)
+
+
+class ObjectCondition(NamedTuple):
+    """What the denoising steps need of the object: per block its tokens' keys and values, and the region.
+
+    ``region`` (B, W): a hold-mask model's embedding of the hold region's summary (``region_summary``),
+    added to the pose feature; None for other models.
+    """
+
+    keys_values: list
+    region: torch.Tensor | None = None
+
+
+REGION_SUMMARY = 7      # mean (3) and spread (3) of the HOLD points, and whether there are any (1)
+
+
+def region_summary(points: torch.Tensor, hold: torch.Tensor) -> torch.Tensor:
+    """(B, 7) mean and per-axis spread of the HOLD points of clouds (B, N, 3), and 1 where there are any.
+
+    Rows without a region (ANY everywhere) are all zeros. The summary gives the pose feature directly
+    where the region is (the per-point channel alone was learned too slowly in fine-tuning).
+    """
+    weights = (hold == HOLD).to(points)
+    count = weights.sum(1, keepdim=True)
+    share = weights / count.clamp(min=1)
+    mean = (share.unsqueeze(-1) * points).sum(1)
+    spread = ((share.unsqueeze(-1) * (points - mean.unsqueeze(1)) ** 2).sum(1)).clamp(min=0).sqrt()
+    return torch.cat([mean, spread, (count > 0).to(points)], dim=-1)
 
 
 class CrossAttention(nn.Module):
@@ -95,8 +124,13 @@ class MultiHandDenoiser(nn.Module):
             self.class_table = nn.Embedding(len(HAND_NAMES), width)
             self.class_mlp = mlp([width, width])
         self.fuse = mlp([width, width, width])
-        self.object_encoder = PointCloudEncoder(config.object_centroids, config.object_neighbours, 0, width,
-                                                2)
+        if config.use_hold_mask:
+            self.region_mlp = mlp([REGION_SUMMARY, width, width])
+            # zero output: a warm-started hold-mask model starts as the model it came from
+            nn.init.zeros_(self.region_mlp[-1].weight)
+            nn.init.zeros_(self.region_mlp[-1].bias)
+        self.object_encoder = PointCloudEncoder(config.object_centroids, config.object_neighbours,
+                                                1 if config.use_hold_mask else 0, width, 2)
         if config.use_hand_cloud:
             hand_features = 1 if config.use_finger_labels else 0
             self.hand_encoder = PointCloudEncoder(config.hand_centroids, config.hand_neighbours,
@@ -106,18 +140,32 @@ class MultiHandDenoiser(nn.Module):
         self.out_norm = nn.LayerNorm(width)
         self.out = nn.Linear(width, POSE_DIM)
 
-    def encode_object(self, object_points: torch.Tensor, neighbours: list | None = None) -> torch.Tensor:
+    def encode_object(self, object_points: torch.Tensor, neighbours: list | None = None,
+                      hold: torch.Tensor | None = None) -> torch.Tensor:
         """Object tokens (B, S, W) of clouds (B, N, 3) in FPS order, metres; computed once per sampling.
 
         ``neighbours``: the encoder's k-NN indices (``object_encoder.neighbours``), shared when the clouds
-        are rotations of one cloud.
+        are rotations of one cloud. ``hold`` (B, N): a hold-mask model's hold region (``config.HOLD``,
+        ``KEEP_AWAY``; None: ``ANY`` everywhere); a model without the channel ignores it.
         """
-        return self.object_encoder(object_points / self.config.point_scale_m, None, neighbours)
+        features = None
+        if self.config.use_hold_mask:
+            features = (object_points.new_full(object_points.shape[:2], ANY) if hold is None
+                        else hold.to(object_points)).unsqueeze(-1)
+        return self.object_encoder(object_points / self.config.point_scale_m, features, neighbours)
 
-    def object_condition(self, object_points: torch.Tensor, neighbours: list | None = None) -> list:
-        """Per block, the keys/values of the object tokens: all that the steps need of the object."""
-        tokens = self.encode_object(object_points, neighbours)
-        return [block.object_attention.keys_values(tokens) for block in self.blocks]
+    def object_condition(self, object_points: torch.Tensor, neighbours: list | None = None,
+                         hold: torch.Tensor | None = None) -> ObjectCondition:
+        """All that the steps need of the object: per block its tokens' keys/values, and the hold region."""
+        tokens = self.encode_object(object_points, neighbours, hold)
+        keys_values = [block.object_attention.keys_values(tokens) for block in self.blocks]
+        region = None
+        if self.config.use_hold_mask:
+            if hold is None:
+                hold = object_points.new_full(object_points.shape[:2], ANY)
+            hold = hold.to(object_points)
+            region = self.region_mlp(region_summary(object_points / self.config.point_scale_m, hold))
+        return ObjectCondition(keys_values, region)
 
     def encode_hand(self, hand_points: torch.Tensor) -> torch.Tensor:
         """Hand tokens (B, S, W) of hand clouds (B, K, 4): xyz in metres (FPS order) and the finger label."""
@@ -126,7 +174,7 @@ class MultiHandDenoiser(nn.Module):
         return self.hand_encoder(xyz, labels)
 
     def forward(self, x_t: torch.Tensor, timesteps: torch.Tensor, mask: torch.Tensor,
-                hand_class: torch.Tensor, object_condition: list,
+                hand_class: torch.Tensor, object_condition: ObjectCondition,
                 hand_points: torch.Tensor | None = None) -> torch.Tensor:
         """Predict the noise (B, 27) of x_t (B, 27); padded entries of the input are ignored (masked).
 
@@ -137,9 +185,11 @@ class MultiHandDenoiser(nn.Module):
             pose = pose + self.mask_mlp(mask)
         if self.config.use_class:
             pose = pose + self.class_mlp(self.class_table(hand_class))
+        if object_condition.region is not None:
+            pose = pose + object_condition.region
         pose = self.fuse(pose).unsqueeze(1)
         time_embedding = self.time_mlp(timestep_features(timesteps, self.config.width))
         hand_tokens = self.encode_hand(hand_points) if self.config.use_hand_cloud else None
-        for block, object_keys_values in zip(self.blocks, object_condition):
+        for block, object_keys_values in zip(self.blocks, object_condition.keys_values):
             pose = block(pose, time_embedding, object_keys_values, hand_tokens)
         return self.out(self.out_norm(pose.squeeze(1))) * mask
