@@ -98,6 +98,13 @@ class HandModel:
         euler = pk.matrix_to_euler_angles(rotation, 'XYZ')
         return torch.cat([translation, euler, theta], dim=-1)
 
+    def config_from_canonical_h(self, h: torch.Tensor) -> torch.Tensor:
+        """Return the URDF configuration (B, 6 + dof) of canonical poses h (B, 27): identity base rotation.
+
+        (``canonical_h``'s frame: the object rotated by R^-1, so only the translation and joints remain.)
+        """
+        return torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + self.dof]], dim=1)
+
     def config_from_grasp_set(self, grasps) -> torch.Tensor:
         """Return the configurations (N, 6 + dof) of a GraspSet of this hand, in the model's dtype."""
         if grasps.hand != self.name:

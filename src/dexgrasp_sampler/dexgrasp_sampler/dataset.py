@@ -91,8 +91,7 @@ class TrainingData:
     @torch.no_grad()
     def _hand_distance(self, model, rows) -> np.ndarray:
         h = torch.as_tensor(self.h[rows], dtype=torch.float32)
-        config = torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + model.dof]], dim=1)
-        hand = model.surface_cloud(config).points                                   # canonical frame
+        hand = model.surface_cloud(model.config_from_canonical_h(h)).points          # canonical frame
         rotation = torch.as_tensor(self.rotation[rows], dtype=torch.float32)
         clouds = torch.as_tensor(self.object_clouds[self.object_index[rows]], dtype=torch.float32)
         clouds = torch.einsum('bji,bnj->bni', rotation, clouds)                    # R^T p, as in batch()

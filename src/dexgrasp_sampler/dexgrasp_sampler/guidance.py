@@ -161,9 +161,7 @@ class PenetrationGuidance:
 
     def _points(self, h: torch.Tensor) -> torch.Tensor:
         """Posed hand surface points (B, P, 3) of h in the object frame."""
-        dof = self.model.dof
-        config = torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + dof]], dim=1)
-        points = self.model.surface_cloud(config).points
+        points = self.model.surface_cloud(self.model.config_from_canonical_h(h)).points
         return points if self.rotation is None else torch.einsum('bij,bpj->bpi', self.rotation, points)
 
     def _distance(self, points: torch.Tensor) -> tuple:

@@ -65,8 +65,7 @@ class HandCloudBank:
     def _posed(self, class_id: int, h: torch.Tensor) -> torch.Tensor:
         """Posed subset points (b, K, 3) of poses h (b, 27) of one hand (identity base rotation)."""
         model, subset = self.model(class_id), self.subset(class_id)
-        config = torch.cat([h[:, :3], h.new_zeros(len(h), 3), h[:, 3:3 + model.dof]], dim=1)
-        config = config.to(device=model.device, dtype=model.dtype)
+        config = model.config_from_canonical_h(h).to(device=model.device, dtype=model.dtype)
         # FK of every frame in one call, then only the links that carry points (a Python dict per frame
         # in HandModel.link_transforms costs more than the FK itself at these sizes)
         transforms = model.chain.forward_kinematics_tensor(config)[subset.frames][subset.slot]  # (K, b, 4, 4)

@@ -146,24 +146,21 @@ class MultiHandDenoiser(nn.Module):
 
         ``neighbours``: the encoder's k-NN indices (``object_encoder.neighbours``), shared when the clouds
         are rotations of one cloud. ``hold`` (B, N): a hold-mask model's hold region (``config.HOLD``,
-        ``KEEP_AWAY``; None: ``ANY`` everywhere); a model without the channel ignores it.
+        ``KEEP_AWAY``, ``ANY``; ``object_condition`` fills None with ``ANY``); other models ignore it.
         """
-        features = None
-        if self.config.use_hold_mask:
-            features = (object_points.new_full(object_points.shape[:2], ANY) if hold is None
-                        else hold.to(object_points)).unsqueeze(-1)
+        features = hold.unsqueeze(-1) if self.config.use_hold_mask else None
         return self.object_encoder(object_points / self.config.point_scale_m, features, neighbours)
 
     def object_condition(self, object_points: torch.Tensor, neighbours: list | None = None,
                          hold: torch.Tensor | None = None) -> ObjectCondition:
         """All that the steps need of the object: per block its tokens' keys/values, and the hold region."""
+        if self.config.use_hold_mask:
+            hold = (object_points.new_full(object_points.shape[:2], ANY) if hold is None
+                    else hold.to(object_points))
         tokens = self.encode_object(object_points, neighbours, hold)
         keys_values = [block.object_attention.keys_values(tokens) for block in self.blocks]
         region = None
         if self.config.use_hold_mask:
-            if hold is None:
-                hold = object_points.new_full(object_points.shape[:2], ANY)
-            hold = hold.to(object_points)
             region = self.region_mlp(region_summary(object_points / self.config.point_scale_m, hold))
         return ObjectCondition(keys_values, region)
 
