@@ -160,6 +160,7 @@ def test_parameters_are_validated(client_node):
 
     def set_parameter(name, value):
         kind, field = {float: (ParameterType.PARAMETER_DOUBLE, 'double_value'),
+                       int: (ParameterType.PARAMETER_INTEGER, 'integer_value'),
                        str: (ParameterType.PARAMETER_STRING, 'string_value')}[type(value)]
         parameter = Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))
         future = client.call_async(SetParameters.Request(parameters=[parameter]))
@@ -172,3 +173,9 @@ def test_parameters_are_validated(client_node):
     assert not set_parameter('device', 'tpu').successful
     assert not set_parameter('text_mode', 'telepathy').successful
     assert set_parameter('threshold', 0.4).successful
+    assert not set_parameter('rotations', 0).successful
+    assert not set_parameter('rotations', 17).successful
+    assert set_parameter('rotations', 4).successful      # the ensemble of four orientations serves
+    response = _call(client_node, _cloud(_mug_points()), 'pour')
+    assert response.success, response.message
+    assert response.map.cloud.width * response.map.cloud.height == 800

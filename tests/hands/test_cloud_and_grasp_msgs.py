@@ -101,3 +101,19 @@ def test_bad_grasp_arrays_are_named():
         msg_to_grasp_set(msg, model.joint_names)
     with pytest.raises(ValueError, match='NaN'):
         GraspSet('barrett', np.eye(3)[None], np.full((1, 3), np.nan), np.zeros((1, 8)))
+
+
+def test_a_hand_class_naming_another_hand_is_refused_and_an_unset_one_passes():
+    model = HandModel('barrett')
+    grasps = GraspSet('barrett', np.eye(3)[None].repeat(2, 0), np.zeros((2, 3)), np.zeros((2, 8)))
+    msg = grasp_set_to_msg(grasps, model.joint_names, Header(frame_id='f'))
+    assert [g.hand_class for g in msg.grasps] == [1, 1]
+    msg.grasps[1].hand_class = 4
+    with pytest.raises(GraspMessageError, match=r'grasp 1: hand_class 4 is the class of shadowhand, but '
+                                                r'hand_name is barrett \(class 1\)'):
+        msg_to_grasp_set(msg, model.joint_names)
+    msg.grasps[1].hand_class = 200
+    with pytest.raises(GraspMessageError, match='hand_class 200 is no hand'):
+        msg_to_grasp_set(msg, model.joint_names)
+    msg.grasps[1].hand_class = 0      # as a Grasp is constructed: the name decides
+    assert len(msg_to_grasp_set(msg, model.joint_names)) == 2

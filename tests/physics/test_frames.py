@@ -89,3 +89,16 @@ def test_joints_beyond_a_turn_and_meshes_in_millimetres_are_refused(validator, c
     millimetres.apply_scale(1000.0)
     with pytest.raises(ObjectInputError, match=r'120 m across; .* \(vertices in millimetres\?'):
         validator.prepare_object(mesh=millimetres)
+
+
+def test_a_mesh_far_from_its_cloud_is_refused(cylinder):
+    from dexgrasp_physics.validator import check_mesh_near_cloud, MAX_MESH_CLOUD_GAP_M, ObjectInputError
+    cloud = np.asarray(cylinder.sample(500))
+    check_mesh_near_cloud(cylinder, cloud)
+    check_mesh_near_cloud(cylinder, cloud[cloud[:, 0] > 0] + [MAX_MESH_CLOUD_GAP_M / 2, 0, 0])  # a noisy view
+    with pytest.raises(ObjectInputError, match=r'the mesh lies 9.9\d* m from the cloud'):
+        check_mesh_near_cloud(cylinder, cloud + [10.0, 0.0, 0.0])
+    millimetres = cylinder.copy()
+    millimetres.apply_scale(1000.0)
+    with pytest.raises(ObjectInputError, match='millimetres'):
+        check_mesh_near_cloud(millimetres, cloud)

@@ -65,6 +65,19 @@ def test_the_corpus_is_answered_without_crash_hang_or_wrong_answer(runner, point
     assert 'planar' in by_name['plan', 'planar points'].message
 
 
+def test_the_largest_cloud_a_message_may_carry_is_downsampled_and_answered(runner, points):
+    from dexgrasp_msgs.srv import SampleGrasps, SegmentAffordance
+    from dexgrasp_hands.cloud_msgs import CloudCheck
+    largest = reliability.worst_case_cloud(points, CloudCheck().max_message_points)
+    cloud = reliability._plan_request(largest).cloud
+    requests = (('sample', SampleGrasps.Request(cloud=cloud, hand='allegro', num_grasps=4, seed=0)),
+                ('segment', SegmentAffordance.Request(cloud=cloud, text='pour')))
+    for service, request in requests:
+        outcome = runner.run(reliability.Case(service, 'largest cloud', request, 'accept'), 120.0)
+        assert outcome.answered and outcome.success, (service, outcome.message)
+    assert not runner.graph.dead()
+
+
 def test_32_concurrent_plans_are_all_answered_unmixed(runner, points):
     result = reliability.concurrent_plans(runner, points, 32, timeout_s=600.0)
     print(result)

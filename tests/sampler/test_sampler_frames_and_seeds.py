@@ -26,3 +26,15 @@ def test_seeds_that_differ_only_above_bit_32_give_different_grasps(tiny_sampler,
     np.testing.assert_array_equal(high.theta, again.theta)
     assert torch_seed(5) == 5 and torch_seed(2 ** 32 - 1) == 2 ** 32 - 1     # seeds below 2^32 unchanged
     assert torch_seed(2 ** 63 - 1) != torch_seed(2 ** 63 - 2)
+
+
+def test_a_large_request_denoised_in_parts_gets_the_grasps_of_one_batch(tiny_sampler, tiny_data, monkeypatch):
+    from dexgrasp_sampler import policy
+    points = tiny_data.object_clouds[0]
+    monkeypatch.setattr(policy, 'MAX_BATCH', 4)
+    parts = tiny_sampler.sample(points, 'barrett', 10, 'ddim', 4, seed=7).grasps    # parts of 4, 4 and 2
+    monkeypatch.setattr(policy, 'MAX_BATCH', 1024)
+    whole = tiny_sampler.sample(points, 'barrett', 10, 'ddim', 4, seed=7).grasps
+    np.testing.assert_array_equal(parts.rotation, whole.rotation)
+    np.testing.assert_allclose(parts.translation, whole.translation, atol=1e-5)
+    np.testing.assert_allclose(parts.theta, whole.theta, atol=1e-4)

@@ -28,7 +28,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
 from .maps import task_map_message
-from .segmenter import TEXT_MODES, AffordanceSegmenter, SegmentationError
+from .segmenter import DEFAULT_ROTATIONS, MAX_ROTATIONS, TEXT_MODES, AffordanceSegmenter, SegmentationError
 from .tasks import DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, TaskMatch, TaskRefused
 
 CLOUD_CHECK = CloudCheck()      # the limits every node shares (dexgrasp_hands.cloud_msgs)
@@ -57,7 +57,8 @@ class AffordanceNode(Node):
         try:
             self.segmenter = self._load_segmenter(self.get_parameter('checkpoint').value,
                                                   self.get_parameter('device').value,
-                                                  self.get_parameter('cloud_size').value)
+                                                  self.get_parameter('cloud_size').value,
+                                                  self.get_parameter('rotations').value)
         except Exception as error:
             checkpoint = self.get_parameter('checkpoint').value
             raise StartupParameterError('checkpoint', f'cannot load {checkpoint!r}: {error}') from error
@@ -75,7 +76,8 @@ class AffordanceNode(Node):
         self.topic_text = ''
         self.get_logger().info(f'serving {self.resolve_service_name(self._service.srv_name)} with '
                                f'{self.segmenter.checkpoint} on {self.segmenter.device}, '
-                               f'{self.segmenter.cloud_size} points; topic mode '
+                               f'{self.segmenter.cloud_size} points, {self.segmenter.rotations} rotation(s); '
+                               'topic mode '
                                f'{self._cloud_subscription.topic_name} + {self._text_subscription.topic_name}'
                                f' -> {self.map_publisher.topic_name} (outcomes on {self._status.topic_name})')
 
@@ -88,6 +90,10 @@ class AffordanceNode(Node):
         self.declare_parameter('cloud_size', 1024, ParameterDescriptor(
             description='points the network sees (the cloud is resampled to this; every point gets a score)',
             integer_range=[IntegerRange(from_value=64, to_value=16384)]))
+        self.declare_parameter('rotations', DEFAULT_ROTATIONS, ParameterDescriptor(
+            description='the network scores the cloud in this many fixed orientations and averages them '
+                        '(1: once; each more costs one more network pass)',
+            integer_range=[IntegerRange(from_value=1, to_value=MAX_ROTATIONS)]))
         self.declare_parameter('device', 'cpu', ParameterDescriptor(
             description="torch device for the network: 'cpu', 'cuda' or 'cuda:N'"))
         self.declare_parameter('text_mode', 'nearest', ParameterDescriptor(
@@ -108,8 +114,10 @@ class AffordanceNode(Node):
             description='object cloud input of topic mode (SensorDataQoS); relative names resolve in the '
                         'node namespace; read at start', read_only=True))
 
-    def _load_segmenter(self, checkpoint: str, device: str, cloud_size: int) -> AffordanceSegmenter:
-        return AffordanceSegmenter(checkpoint or None, device=device, cloud_size=cloud_size)
+    def _load_segmenter(self, checkpoint: str, device: str, cloud_size: int,
+                        rotations: int) -> AffordanceSegmenter:
+        return AffordanceSegmenter(checkpoint or None, device=device, cloud_size=cloud_size,
+                                   rotations=rotations)
 
     def _refusal(self, values: dict) -> str | None:
         """Why these new values of device/text_mode are refused (saying what is accepted), or None."""
@@ -130,12 +138,13 @@ class AffordanceNode(Node):
         refusal = self._refusal(values)
         if refusal:
             return SetParametersResult(successful=False, reason=refusal)
-        if not {'checkpoint', 'device', 'cloud_size'} & values.keys():
+        if not {'checkpoint', 'device', 'cloud_size', 'rotations'} & values.keys():
             return SetParametersResult(successful=True)
         checkpoint = values.get('checkpoint', self.get_parameter('checkpoint').value)
         cloud_size = values.get('cloud_size', self.get_parameter('cloud_size').value)
+        rotations = values.get('rotations', self.get_parameter('rotations').value)
         try:
-            segmenter = self._load_segmenter(checkpoint, device, cloud_size)
+            segmenter = self._load_segmenter(checkpoint, device, cloud_size, rotations)
         except Exception as error:  # refuse the value, keep the old model
             return SetParametersResult(successful=False,
                                        reason=f'cannot load checkpoint {checkpoint!r}: {error}')

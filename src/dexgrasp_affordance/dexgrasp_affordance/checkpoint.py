@@ -9,7 +9,7 @@ from dexgrasp_hands.assets import package_file
 
 from .config import TrainConfig
 from .labels import SEEN_LABELS
-from .model import OpenAD
+from .model import OpenAD, RotationEnsemble
 
 FORMAT = 'dexgrasp_affordance/openad-v1'
 NORMALIZATION = 'centroid_unit_sphere'   # views.normalize_cloud
@@ -38,8 +38,11 @@ def save_checkpoint(path: Path, model: OpenAD, config: TrainConfig, text_cache: 
     os.replace(temporary, path)
 
 
-def load_checkpoint(path: Path, device: str = 'cpu') -> tuple:
-    """Return (model in eval mode on ``device``, config, labels, text cache, raw payload)."""
+def load_checkpoint(path: Path, device: str = 'cpu', rotations: int = 1) -> tuple:
+    """Return (model in eval mode on ``device``, config, labels, text cache, raw payload).
+
+    ``rotations`` > 1 wraps the network in a ``RotationEnsemble`` of that many fixed rotations.
+    """
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f'checkpoint {path} does not exist')
@@ -55,6 +58,8 @@ def load_checkpoint(path: Path, device: str = 'cpu') -> tuple:
         model.load_state_dict(payload['model_state'])
     except RuntimeError as error:  # weights of another network layout
         raise CheckpointError(f'checkpoint {path} does not fit this network version: {error}') from error
+    if rotations > 1:
+        model = RotationEnsemble(model, rotations)
     model.to(device).eval()
     cache = {text: np.asarray(v, dtype=np.float32) for text, v in payload.get('text_cache', {}).items()}
     return model, config, list(payload['labels']), cache, payload

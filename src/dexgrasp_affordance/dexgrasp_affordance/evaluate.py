@@ -22,7 +22,7 @@ from .data.dataset import procedural_set, real_set
 from .labels import LABEL_PHRASINGS, nearest_labels, PHRASES, SEEN_LABELS, UNSEEN_SYNONYMS, TextEncoder, \
     label_to_text
 from .metrics import confusion, scores_from_confusion
-from .segmenter import relative_scores
+from .segmenter import DEFAULT_ROTATIONS, relative_scores
 from .train import predict_set
 
 
@@ -134,12 +134,12 @@ def _plot_per_class(per_class: dict, path: Path):
     plt.close(figure)
 
 
-def _example_heatmaps(checkpoint: Path, device: str, path: Path):
+def _example_heatmaps(checkpoint: Path, device: str, path: Path, rotations: int = 1):
     """Heat maps of held-out ContactDB objects for a few texts, seen and unseen."""
     from .data.real import sample_real
     from .plotting import save_heatmap_grid
     from .segmenter import AffordanceSegmenter
-    segmenter = AffordanceSegmenter(checkpoint, device=device)
+    segmenter = AffordanceSegmenter(checkpoint, device=device, rotations=rotations)
     rows = []
     for name, text, mode in (('knife', 'cut', 'nearest'), ('knife', 'slice', 'open'),
                              ('knife', 'hold it by the handle', 'nearest'),
@@ -173,13 +173,15 @@ def table_rows(model, sets: dict, embeddings: dict, slots: list, device: str) ->
 
 def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_variants: int = 10,
                    procedural_count: int | None = None, threshold: float = 0.5,
-                   pictures: bool = True, baseline: Path | None = None) -> dict:
+                   pictures: bool = True, baseline: Path | None = None,
+                   rotations: int = DEFAULT_ROTATIONS) -> dict:
     """Evaluate and write ``out/evaluation.md`` (+ PNGs); return the numbers.
 
-    ``baseline``: another checkpoint scored on the very same clouds, shown beside (the shipped one before).
+    ``baseline``: another checkpoint scored on the very same clouds, shown beside (the shipped one before;
+    always the bare network). ``rotations``: the checkpoint averaged over that many rotations of each cloud.
     """
     started = time.time()
-    model, config, labels, cache, payload = load_checkpoint(checkpoint, device)
+    model, config, labels, cache, payload = load_checkpoint(checkpoint, device, rotations)
     encoder = TextEncoder(cache=cache)
     embeddings = {'seen': encoder.encode(SEEN_LABELS), 'unseen': encoder.encode(UNSEEN_SYNONYMS)}
     slots = synonym_slots(encoder)
@@ -201,18 +203,19 @@ def run_evaluation(checkpoint: Path, out: Path, device: str = 'cpu', real_varian
     out.mkdir(parents=True, exist_ok=True)
     if pictures:
         _plot_per_class(per_class, out / 'per_label_iou.png')
-        _example_heatmaps(checkpoint, device, out / 'heatmaps_contactdb.png')
+        _example_heatmaps(checkpoint, device, out / 'heatmaps_contactdb.png', rotations)
     report = _markdown(checkpoint, payload, config, rows, per_class, phrases, time.time() - started, pictures,
-                       threshold, baseline, slots)
+                       threshold, baseline, slots, rotations)
     (out / 'evaluation.md').write_text(report)
     return {'rows': rows, 'per_class': per_class, 'phrases': phrases}
 
 
 def _markdown(checkpoint, payload, config, rows, per_class, phrases, seconds, pictures, threshold,
-              baseline=None, slots=()) -> str:
+              baseline=None, slots=(), rotations: int = 1) -> str:
     before = f'`{Path(baseline).name}` (before) | ' if baseline else ''
+    ensemble = f', averaged over {rotations} rotations of each cloud' if rotations > 1 else ''
     lines = ['# Affordance segmentation: evaluation', '',
-             f'Checkpoint `{Path(checkpoint).name}` (step {payload.get("step", "?")}, '
+             f'Checkpoint `{Path(checkpoint).name}`{ensemble} (step {payload.get("step", "?")}, '
              f'{config.model.num_points} points, width {config.model.width}); '
              f'held-out ContactDB objects: {", ".join(config.data.real_eval)}; '
              f'held-out YCB objects: {", ".join(config.data.ycb_eval)}; '
@@ -268,10 +271,14 @@ def main(argv=None):
     parser.add_argument('--no-pictures', action='store_true')
     parser.add_argument('--baseline', type=Path, default=None,
                         help='another checkpoint scored on the same clouds (its mIoU shown beside)')
+    parser.add_argument('--rotations', type=int, default=DEFAULT_ROTATIONS,
+                        help='average the checkpoint over this many rotations of each cloud, as the '
+                             f'node does (default {DEFAULT_ROTATIONS}; 1: the bare network)')
     args = parser.parse_args(argv)
     result = run_evaluation(args.checkpoint or default_checkpoint(), args.out, args.device,
                             args.real_variants,
-                            args.procedural, pictures=not args.no_pictures, baseline=args.baseline)
+                            args.procedural, pictures=not args.no_pictures, baseline=args.baseline,
+                            rotations=args.rotations)
     for row in result['rows']:
         print(f'{row["objects"]:28s} {row["view"]:8s} {row["labels"]:7s} mIoU {row["miou"]:5.1f} '
               f'Acc {row["acc"]:5.1f} mAcc {row["macc"]:5.1f}')

@@ -210,3 +210,40 @@ def affordance_loss(logits: torch.Tensor, labels: torch.Tensor, weights: torch.T
     """Class-weighted NLL of the per-point softmax."""
     log_probs = F.log_softmax(logits, dim=-1)
     return F.nll_loss(log_probs.reshape(-1, log_probs.shape[-1]), labels.reshape(-1), weight=weights)
+
+
+def ensemble_rotations(count: int, seed: int = 0) -> np.ndarray:
+    """Return (count, 3, 3) rotations: the identity first, then ``count - 1`` random ones (fixed seed)."""
+    if count < 1:
+        raise ValueError(f'a rotation ensemble needs at least 1 rotation; got {count}')
+    from scipy.spatial.transform import Rotation
+    rotations = [np.eye(3)]
+    if count > 1:
+        rotations += list(Rotation.random(count - 1, random_state=seed).as_matrix().reshape(-1, 3, 3))
+    return np.stack(rotations).astype(np.float32)
+
+
+class RotationEnsemble(nn.Module):
+    """OpenAD averaged over fixed rotations of its input (test-time augmentation).
+
+    The network was trained on clouds in random orientations, yet its labels still move with the
+    orientation; averaging the per-point softmax over a few rotations of the same (centred) cloud
+    cancels part of that. ``forward`` returns the log of the mean probabilities, so every caller
+    that applies a softmax or an arg-max to the logits gets the ensemble's probabilities unchanged.
+    """
+
+    def __init__(self, model: OpenAD, rotations: int, seed: int = 0):
+        """Wrap ``model``; ``rotations`` = 1 is the bare network."""
+        super().__init__()
+        self.model = model
+        self.config = model.config
+        self.register_buffer('rotations', torch.as_tensor(ensemble_rotations(rotations, seed)))
+
+    def forward(self, xyz: torch.Tensor, label_embeddings: torch.Tensor) -> torch.Tensor:
+        """Return (B, N, L) log mean probabilities over the rotations of (B, N, 3 [+ 3 normals]) points."""
+        total = None
+        for rotation in self.rotations:
+            rotated = torch.cat([part @ rotation.T for part in xyz.split(3, dim=-1)], dim=-1)
+            probabilities = torch.softmax(self.model(rotated, label_embeddings), dim=-1)
+            total = probabilities if total is None else total + probabilities
+        return torch.log((total / len(self.rotations)).clamp_min(1e-12))

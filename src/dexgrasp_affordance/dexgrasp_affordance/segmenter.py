@@ -35,6 +35,10 @@ from .tasks import (DEFAULT_MIN_LABEL_SIMILARITY, DEFAULT_MIN_TASK_SIMILARITY, g
 MIN_POINTS = 16
 NEAREST_FOR_NORMALS = 4   # network points considered per input point when mapping scores back by normal
 TEXT_MODES = ('nearest', 'open')
+# Orientations the network scores a cloud in (model.RotationEnsemble): 8 beat 1 and 4 on the held-out
+# procedural rows of evaluate_affordance (README, *Rotation ensemble*), for 42 ms more per 2048-point cloud.
+DEFAULT_ROTATIONS = 8
+MAX_ROTATIONS = 16
 
 
 class SegmentationError(ValueError):
@@ -82,11 +86,17 @@ class AffordanceSegmenter:
     """A loaded checkpoint plus the text encoder; thread-safe for one call at a time per instance."""
 
     def __init__(self, checkpoint: Path | str | None = None, device: str = 'cpu',
-                 cloud_size: int | None = None, seed: int = 0):
-        """Load ``checkpoint`` (default: the shipped one) onto ``device``."""
+                 cloud_size: int | None = None, seed: int = 0, rotations: int = DEFAULT_ROTATIONS):
+        """Load ``checkpoint`` (default: the shipped one) onto ``device``.
+
+        ``rotations`` > 1 averages the network over that many fixed rotations of each cloud
+        (``model.RotationEnsemble``): steadier regions for ``rotations`` times the network's time.
+        """
         self.checkpoint = Path(checkpoint) if checkpoint else default_checkpoint()
         self.device = device
-        self.model, self.config, self.labels, cache, _ = load_checkpoint(self.checkpoint, device)
+        self.rotations = int(rotations)
+        self.model, self.config, self.labels, cache, _ = load_checkpoint(self.checkpoint, device,
+                                                                         self.rotations)
         self.encoder = TextEncoder(device='cpu', cache=cache)
         self.label_embeddings = self.encoder.encode(self.labels)
         self.cloud_size = int(cloud_size or self.config.model.num_points)

@@ -19,7 +19,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from .grasp_set import GraspSet
-from .hand_specs import hand_spec
+from .hand_specs import hand_spec, UnknownHand
+
+UNSET_HAND_CLASS = 0    # a Grasp's hand_class as constructed; also EZGripper's class, so never refused
 
 TEST_DIRECTIONS = ('+x', '-x', '+y', '-y', '+z', '-z')
 APPROACH_DISTANCE_M = 0.10      # a straight 10 cm approach: clear of the object with the fingers opened
@@ -111,6 +113,7 @@ def msg_to_grasp_set(array: GraspArray, joint_names) -> GraspSet:
     hand = hand_spec(hands.pop()).name
     rotations, translations, thetas, ids = [], [], [], []
     for grasp in array.grasps:
+        _check_hand_class(grasp, hand)
         thetas.append(_joints_in_order(grasp, joint_names))
         pose = grasp.pose.pose
         quaternion = [pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w]
@@ -124,6 +127,19 @@ def msg_to_grasp_set(array: GraspArray, joint_names) -> GraspSet:
                         frame_id=array.header.frame_id, extras={'id': np.array(ids)})
     except ValueError as error:
         raise GraspMessageError(str(error)) from error
+
+
+def _check_hand_class(grasp: Grasp, hand: str) -> None:
+    """Refuse a hand_class naming another hand than hand_name (0 passes: it is also the unset default)."""
+    expected = hand_spec(hand).class_id
+    if grasp.hand_class in (expected, UNSET_HAND_CLASS):
+        return
+    try:
+        named = f'the class of {hand_spec(int(grasp.hand_class)).name}'
+    except UnknownHand:
+        named = 'no hand'
+    raise GraspMessageError(f'grasp {grasp.id}: hand_class {grasp.hand_class} is {named}, but hand_name is '
+                            f'{hand} (class {expected}); send the two in agreement, or hand_class 0')
 
 
 def _joints_in_order(grasp: Grasp, joint_names) -> list:

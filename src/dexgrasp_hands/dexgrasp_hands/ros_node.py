@@ -39,6 +39,10 @@ RESULT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 # A caller that gives up on a long call says so on a topic beside the service (as an action's cancel_goal):
 # std_msgs/String with the request's call_id, reliable and deep enough for a burst of abandoned calls.
 CANCEL_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# The most resident memory (VmHWM, MiB) a node, with its worker processes, reaches for any request its
+# input checks accept (the largest cloud is downsampled, grasps and candidates are capped):
+# `benchmark_reliability --worst-case` sends those requests and compares (docs/reliability.md).
+MEMORY_CAP_MIB = {'sampler_node': 1024, 'physics_node': 1536, 'affordance_node': 1024, 'selector_node': 1024}
 
 
 def cancel_topic(service_name: str) -> str:

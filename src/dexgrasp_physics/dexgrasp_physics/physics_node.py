@@ -38,7 +38,8 @@ from .cloud_models import COLLISION_MODELS, DEFAULT_COLLISION_MODEL
 from .collision import DecompositionError
 from .params import ParameterError, PhysicsParams, PROTOCOL_ACCELERATION
 from .reconstruction import ReconstructionError
-from .validator import DEFAULT_OBJECT_CACHE_SIZE, GraspInputError, PhysicsValidator, ValidationStopped
+from .validator import (check_mesh_near_cloud, DEFAULT_OBJECT_CACHE_SIZE, GraspInputError, PhysicsValidator,
+                        ValidationStopped)
 
 NODE_NAME = 'physics_node'
 SERVICE = 'validate_grasps'
@@ -214,6 +215,8 @@ class PhysicsNode(Node):
                 raise BadRequest(f'cloud is in frame {cloud_msg.header.frame_id!r}, grasps in {frame_id!r}; '
                                  'send both in the same frame')
             points = cloud_to_xyz(cloud_msg, CloudCheck())
+            if mesh is not None:
+                check_mesh_near_cloud(mesh, points)
         viewpoint = viewpoint_of(self.get_parameter('single_view').value)
         return self._validator.prepare_object(mesh=mesh, cloud=None if mesh is not None else points,
                                               viewpoint=viewpoint)

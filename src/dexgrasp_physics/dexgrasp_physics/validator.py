@@ -44,6 +44,9 @@ STOP_CHECK_GRASPS = 256         # grasps refined or measured between two looks a
 # Prepared objects kept in memory (a robot sends the same cloud with every batch of a plan, and plans the same
 # object again): each holds a mesh, its distance queries and convex pieces, a few MB.
 DEFAULT_OBJECT_CACHE_SIZE = 16
+# A request's mesh and cloud are one object in one frame: their bounding boxes may be this far apart (a
+# single view's box lies inside the mesh's; a cloud with noise and outliers pokes out of it a little).
+MAX_MESH_CLOUD_GAP_M = 0.05
 
 
 class GraspInputError(ValueError):
@@ -270,6 +273,22 @@ def _check_mesh_units(mesh: trimesh.Trimesh) -> None:
     problem = extent_problem(vertices, OBJECT_LIMITS, 'mesh', 'vertices in millimetres? send metres')
     if problem:
         raise ObjectInputError(problem)
+
+
+def check_mesh_near_cloud(mesh: trimesh.Trimesh, cloud: np.ndarray) -> None:
+    """Refuse a mesh whose bounding box lies more than ``MAX_MESH_CLOUD_GAP_M`` from the cloud's.
+
+    A mesh that cannot be one in metres is refused for that first (the likelier mistake).
+    """
+    _check_mesh_units(mesh)
+    cloud = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
+    low, high = np.asarray(mesh.bounds[0]), np.asarray(mesh.bounds[1])
+    gap = np.maximum(0.0, np.maximum(low - cloud.max(axis=0), cloud.min(axis=0) - high))
+    distance = float(np.linalg.norm(gap))
+    if distance > MAX_MESH_CLOUD_GAP_M:
+        raise ObjectInputError(f'the mesh lies {distance:.3g} m from the cloud (between their bounding '
+                               f'boxes; at most {MAX_MESH_CLOUD_GAP_M} m): send the mesh of this object, in '
+                               "the cloud's frame")
 
 
 def frame_offset(points: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from dexgrasp_affordance.data.procedural import make_object
 from dexgrasp_affordance.data.real import face_normals_at, load_real, qualified_name, sample_real
 from dexgrasp_affordance.data.views import partial_view_from
 from dexgrasp_affordance.labels import SEEN_LABELS
-from dexgrasp_affordance.segmenter import AffordanceSegmenter, TaskSegmentation
+from dexgrasp_affordance.segmenter import AffordanceSegmenter, DEFAULT_ROTATIONS, TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table, Task, TASK_REGION_THRESHOLD
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
@@ -312,8 +312,11 @@ class FunctionalBenchmark:
                  max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None,
                  hold_sampling: float = HOLD_SAMPLING_SHARE,
                  hold_part_max_share: float = HOLD_PART_MAX_SHARE, hold_sampler=None,
-                 hold_weight: float = 1.0):
+                 hold_weight: float = 1.0, affordance_rotations: int = DEFAULT_ROTATIONS):
         """Load the sampler, the affordance network and the physics validator.
+
+        ``affordance_rotations``: the segmentation averaged over that many rotations of the cloud
+        (``AffordanceSegmenter``'s ``rotations``, the node's default; 1: the bare network).
 
         ``guidance``: the sampler's collision guidance (``dexgrasp_sampler.guidance.GuidanceConfig``;
         default none, as ``sampler_node``). ``hold_sampling``: this share of the best-first candidates is
@@ -337,7 +340,7 @@ class FunctionalBenchmark:
         self.sampler = GraspSampler(device='cpu')
         self.hold_sampler = GraspSampler(hold_sampler, device='cpu') if hold_sampler else None
         self.hold_weight = hold_weight
-        self.segmenter = AffordanceSegmenter(affordance_checkpoint)
+        self.segmenter = AffordanceSegmenter(affordance_checkpoint, rotations=affordance_rotations)
         self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
         self.tasks = load_task_table()
         self.ablation = ablation

@@ -19,6 +19,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from dexgrasp_affordance.segmenter import DEFAULT_ROTATIONS
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_arguments, UNGUIDED
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
@@ -51,6 +52,9 @@ def parse_args(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
+    parser.add_argument('--affordance-rotations', type=int, default=DEFAULT_ROTATIONS, metavar='K',
+                        help='segment each cloud as the mean over K fixed rotations of it, as '
+                             f'affordance_node does (default {DEFAULT_ROTATIONS}; 1: the bare network)')
     parser.add_argument('--renders', type=int, default=6, help='cases drawn into OUT/renders')
     parser.add_argument('--hold-sampling', type=float, default=HOLD_SAMPLING_SHARE, metavar='SHARE',
                         help="this share of the best-first candidates is sampled on a task's small hold "
@@ -117,7 +121,7 @@ def main(argv=None) -> int:
                                 ablation=args.ablation, guidance=args.guidance_config,
                                 hold_sampling=args.hold_sampling,
                                 hold_part_max_share=args.hold_part_max_share, hold_sampler=args.hold_sampler,
-                                hold_weight=args.hold_weight)
+                                hold_weight=args.hold_weight, affordance_rotations=args.affordance_rotations)
     started = time.time()
     renders = []
     try:
@@ -213,6 +217,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{subset_flag("hands", args.hands, HAND_NAMES)}{subset_flag("views", args.views, VIEWS)}'
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
                f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
+               f' --affordance-rotations {args.affordance_rotations}'
                f'{optional_flag("against", args.against)}{guidance_flags(args)}'
                f'{hold_sampling_flag(args.hold_sampling, args.hold_part_max_share)}'
                f'{optional_flag("hold-sampler", args.hold_sampler)}'

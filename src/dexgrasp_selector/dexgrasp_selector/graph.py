@@ -128,7 +128,7 @@ def plan_once(node, cloud_points: np.ndarray, frame_id: str, affordance: str, ha
     from std_msgs.msg import Header
     from dexgrasp_hands.cloud_msgs import xyz_to_cloud
     service = f'{namespace.rstrip("/")}/{PLAN_SERVICE}'
-    client = node.create_client(PlanFunctionalGrasp, service)
+    client = _plan_client(node, PlanFunctionalGrasp, service, timeout_s)
     header = Header(frame_id=frame_id, stamp=node.get_clock().now().to_msg())
     request = PlanFunctionalGrasp.Request(cloud=xyz_to_cloud(cloud_points, header), affordance=affordance,
                                           hand=hand, num_candidates=candidates, seed=seed)
@@ -137,6 +137,22 @@ def plan_once(node, cloud_points: np.ndarray, frame_id: str, affordance: str, ha
     if not future.done():
         raise TimeoutError(f'no answer from {service} within {timeout_s:.0f} s')
     return future.result()
+
+
+def _plan_client(node, service_type, service: str, timeout_s: float):
+    """Return the node's client of ``service``, made and matched with its server once.
+
+    A robot's client lives as long as its node; a client made per call pays DDS matching with the server
+    (0.1-0.4 s here) in every plan, which is not the planner's time.
+    """
+    clients = node.__dict__.setdefault('_dexgrasp_plan_clients', {})
+    if service not in clients:
+        client = node.create_client(service_type, service)
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            node.destroy_client(client)
+            raise TimeoutError(f'no server of {service} within {timeout_s:.0f} s')
+        clients[service] = client
+    return clients[service]
 
 
 def describe(response) -> str:

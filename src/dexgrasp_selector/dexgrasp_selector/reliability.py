@@ -258,6 +258,9 @@ def _grasp_cases(good_cloud, grasps, trimesh) -> list:
                                                                               range(len(g.posture.name))])))
     changed('unknown hand', each(lambda g: setattr(g, 'hand_name', 'robotiq_2f')))
     changed('mixed hands', lambda a: setattr(a.grasps[0], 'hand_name', 'barrett'))
+    changed("another hand's class", each(lambda g: setattr(g, 'hand_class', 4)))
+    changed('hand class 200', each(lambda g: setattr(g, 'hand_class', 200)))
+    changed('hand class 0 (left unset)', each(lambda g: setattr(g, 'hand_class', 0)), 'accept')
     changed('2000 grasps', lambda a: a.grasps.extend(copy.deepcopy(a.grasps[0]) for _ in range(2000)))
     changed('cloud in another frame', lambda a: setattr(a.header, 'frame_id', 'elsewhere'))
     changed('mesh triangle past its vertices', lambda a: None,
@@ -268,6 +271,8 @@ def _grasp_cases(good_cloud, grasps, trimesh) -> list:
             mesh=_mesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]]))
     box = trimesh.creation.box([0.08, 0.08, 0.1])
     changed('mesh in millimetres', lambda a: None, mesh=_mesh(box.vertices * 1000, box.faces))
+    changed('mesh 10 m from the cloud', lambda a: None,
+            mesh=_mesh(box.vertices + [10.0, 0.0, 0.0], box.faces))
     changed('no cloud, no mesh', lambda a: None, cloud=type(good_cloud)())
     changed('negative timeout_s', lambda a: None, timeout_s=-1.0)
     changed('NaN timeout_s', lambda a: None, timeout_s=float('nan'))
@@ -501,6 +506,72 @@ def repeated_requests(runner: Runner, points: np.ndarray, grasps, count: int, re
         if (k + 1) % every == 0 or k + 1 == count:
             memory.append((k + 1, runner.graph.memory_mb('VmRSS'), runner.graph.memory_mb('VmHWM')))
     return {'count': count, 'seconds': time.monotonic() - started, 'failed': failed, 'memory': memory}
+
+
+def worst_case_cloud(points: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    """Return ``count`` points on the surface ``points`` samples (a copy of each, jittered by 0.5 mm)."""
+    rng = np.random.default_rng(seed)
+    picked = points[rng.integers(0, len(points), count)]
+    return (picked + rng.normal(scale=0.0005, size=picked.shape)).astype(np.float32)
+
+
+def worst_case_requests(runner: Runner, points: np.ndarray, hand: str = 'shadowhand',
+                        timeout_s: float = 600.0) -> dict:
+    """Send the largest request each service accepts; return the answers and every node's peak memory.
+
+    The largest cloud a message may carry (``CloudCheck.max_message_points``; every node downsamples it to
+    ``max_points``), the most grasps the sampler makes and physics validates in one call
+    (``MAX_GRASPS``, ShadowHand: the most links), and a plan of ``max_candidates`` candidates that are all
+    validated (the selector's ``validation`` set to 'all' for it, then back).
+    """
+    from dexgrasp_msgs.srv import PlanFunctionalGrasp, SampleGrasps, SegmentAffordance, ValidateGrasps
+    from dexgrasp_hands.cloud_msgs import CloudCheck
+    from dexgrasp_sampler.sampler import MAX_GRASPS
+    from .planner import PlanSettings
+    count = CloudCheck().max_message_points
+    cloud = _plan_request(worst_case_cloud(points, count)).cloud
+    answers = []
+
+    def ask(service, name, request):
+        outcome = runner.run(Case(service, name, request, 'accept'), timeout_s)
+        answers.append({'service': service, 'case': name, 'answered': outcome.answered,
+                        'success': outcome.success, 'seconds': outcome.seconds, 'message': outcome.message})
+        return outcome
+    started = time.monotonic()
+    done, result = runner.send(Case('sample', 'worst', SampleGrasps.Request(
+        cloud=cloud, hand=hand, num_grasps=MAX_GRASPS, seed=0)))
+    runner.spin_until(done, timeout_s)
+    grasps = result().grasps if done() and result().success else None
+    answers.append({'service': 'sample', 'case': f'{MAX_GRASPS} {hand} grasps, {count} points',
+                    'answered': done(), 'success': grasps is not None, 'seconds': time.monotonic() - started,
+                    'message': result().message if done() else 'no answer'})
+    ask('segment', f'{count} points', SegmentAffordance.Request(cloud=cloud, text='pour'))
+    if grasps is not None:
+        ask('validate', f'{len(grasps.grasps)} {hand} grasps, {count} points',
+            ValidateGrasps.Request(cloud=cloud, grasps=grasps))
+    candidates = PlanSettings().max_candidates
+    if runner.set_selector_parameter('validation', 'all'):
+        try:
+            ask('plan', f'{candidates} {hand} candidates all validated, {count} points',
+                PlanFunctionalGrasp.Request(cloud=cloud, affordance='pour', hand=hand,
+                                            num_candidates=candidates, seed=0))
+        finally:
+            runner.set_selector_parameter('validation', 'best_first')
+    return {'points': count, 'answers': answers, 'memory': runner.graph.memory_mb('VmHWM')}
+
+
+def format_worst_case(result: dict) -> str:
+    """Return the worst-case table: each request's answer, then every node's peak against its cap."""
+    from dexgrasp_hands.ros_node import MEMORY_CAP_MIB
+    lines = ['| largest accepted request | answered | success | s | message |', '|---|---|---|---:|---|']
+    for a in result['answers']:
+        lines.append(f'| {a["service"]}: {a["case"]} | {a["answered"]} | {a["success"]} | {a["seconds"]:.1f} '
+                     f'| {a["message"][:90]} |')
+    lines += ['', '| node | peak (VmHWM, node + workers) MiB | cap MiB | within |', '|---|---:|---:|---|']
+    for name, megabytes in result['memory'].items():
+        cap = MEMORY_CAP_MIB.get(name)
+        lines.append(f'| {name} | {megabytes:.0f} | {cap} | {cap is not None and megabytes <= cap} |')
+    return '\n'.join(lines)
 
 
 def _in_frame(grasps, frame_id: str):
@@ -911,6 +982,9 @@ def parse_args(argv=None):
     parser.add_argument('--repeat', type=int, default=0,
                         help='good requests sent one after the other (sample, segment, validate, plan in '
                              'turn) with every node\'s memory before and after: 1000 for the memory check')
+    parser.add_argument('--worst-case', action='store_true',
+                        help='also: the largest request each service accepts (the largest cloud, the most '
+                             'grasps and candidates), then every node\'s peak memory against its cap')
     parser.add_argument('--faults', action='store_true',
                         help='also: validations stopped by timeout and cancel, a plan after an abandoned '
                              'one, the selector stopped (SIGTERM) and killed')
@@ -943,6 +1017,7 @@ def main(argv=None) -> int:
         if load:
             resident.append((f'after {load["sent"]} more plans', graph.memory_mb('VmRSS')))
         repeated = repeated_requests(runner, points, grasps, args.repeat) if args.repeat else {}
+        worst = worst_case_requests(runner, points) if args.worst_case else {}
         memory = graph.memory_mb()
         faults = run_faults(runner, points, grasps) if args.faults else []
         peers = []
@@ -956,6 +1031,8 @@ def main(argv=None) -> int:
             print(line)
         if repeated:
             print(format_repeated(repeated))
+        if worst:
+            print(format_worst_case(worst))
         for when, megabytes in resident:
             print(f'resident memory {when}: '
                   + ', '.join(f'{name} {mb:.0f} MB' for name, mb in megabytes.items()))
