@@ -9,6 +9,7 @@ depth 1 and transient local, so a late RViz gets the last plan; every plan's out
 topic) goes to ``~/status``. The peers are reached at ``sample_grasps``, ``validate_grasps`` and
 ``segment_affordance`` in the same namespace (parameters ``*_service``).
 """
+from concurrent.futures import ThreadPoolExecutor
 import contextlib
 import itertools
 import sys
@@ -164,6 +165,9 @@ class SelectorNode(Node):
         self.candidates_publisher = self.create_publisher(GraspArray, '~/candidates', RESULT_QOS)
         self.affordance_publisher = self.create_publisher(AffordanceMap, '~/affordance_map', RESULT_QOS)
         self.markers_publisher = self.create_publisher(MarkerArray, '~/markers', RESULT_QOS)
+        # The posed hand as RViz triangles costs up to 0.26 s (EZGripper's meshes: 100k vertices as Points):
+        # built on this thread once the plan has been answered, not on the robot's time.
+        self._marker_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix='markers')
         self.status_publisher = self.create_publisher(String, STATUS_TOPIC, RESULT_QOS)
         peers = ', '.join(client.srv_name for client in clients.values())
         self.get_logger().info(f'ready: {self.resolve_service_name(self._service.srv_name)} (service and '
@@ -338,8 +342,18 @@ class SelectorNode(Node):
         self.best_publisher.publish(result.best)
         self.candidates_publisher.publish(result.candidates)
         self.affordance_publisher.publish(result.affordance_map)
-        model = self.planner._hand_model(result.best.hand_name)
-        self.markers_publisher.publish(plan_markers(result, model))
+        self._marker_thread.submit(self._publish_markers, result)
+
+    def _publish_markers(self, result) -> None:
+        try:
+            model = self.planner._hand_model(result.best.hand_name)
+            self.markers_publisher.publish(plan_markers(result, model))
+        except Exception as error:  # markers are a view of the result: never more than a warning
+            self.get_logger().warning(f'markers not published: {type(error).__name__}: {error}')
+
+    def close(self) -> None:
+        """Drop markers not yet built (the node is going)."""
+        self._marker_thread.shutdown(wait=False, cancel_futures=True)
 
 
 def _answer_open_plans(node: SelectorNode) -> None:
@@ -351,7 +365,8 @@ def _answer_open_plans(node: SelectorNode) -> None:
 
 def main(args=None):
     """Run the selector node with a multithreaded executor (plans wait on peers without blocking it)."""
-    sys.exit(run_node(SelectorNode, num_threads=EXECUTOR_THREADS, args=args, before_stop=_answer_open_plans))
+    sys.exit(run_node(SelectorNode, num_threads=EXECUTOR_THREADS, args=args, before_stop=_answer_open_plans,
+                      close=SelectorNode.close))
 
 
 if __name__ == '__main__':
