@@ -53,6 +53,7 @@ class Outcome:
     message: str = ''
     seconds: float = 0.0
     crashed: list = field(default_factory=list)
+    response: object = None     # the answer itself (a response or an action result), when there was one
 
     @property
     def wrong(self) -> str:
@@ -351,7 +352,8 @@ class Runner:
         response = result() if answered else None
         if response is None:
             return Outcome(case, False, seconds=seconds, crashed=self.graph.dead())
-        return Outcome(case, True, bool(response.success), response.message, seconds, self.graph.dead())
+        return Outcome(case, True, bool(response.success), response.message, seconds, self.graph.dead(),
+                       response)
 
     def set_selector_parameter(self, name: str, value, namespace: str = '/dexgrasp') -> bool:
         """Set a string, float or integer parameter of the selector node; return whether it took."""
@@ -537,18 +539,12 @@ def worst_case_requests(runner: Runner, points: np.ndarray, hand: str = 'shadowh
         answers.append({'service': service, 'case': name, 'answered': outcome.answered,
                         'success': outcome.success, 'seconds': outcome.seconds, 'message': outcome.message})
         return outcome
-    started = time.monotonic()
-    done, result = runner.send(Case('sample', 'worst', SampleGrasps.Request(
-        cloud=cloud, hand=hand, num_grasps=MAX_GRASPS, seed=0)))
-    runner.spin_until(done, timeout_s)
-    grasps = result().grasps if done() and result().success else None
-    answers.append({'service': 'sample', 'case': f'{MAX_GRASPS} {hand} grasps, {count} points',
-                    'answered': done(), 'success': grasps is not None, 'seconds': time.monotonic() - started,
-                    'message': result().message if done() else 'no answer'})
+    sampled = ask('sample', f'{MAX_GRASPS} {hand} grasps, {count} points',
+                  SampleGrasps.Request(cloud=cloud, hand=hand, num_grasps=MAX_GRASPS, seed=0))
     ask('segment', f'{count} points', SegmentAffordance.Request(cloud=cloud, text='pour'))
-    if grasps is not None:
-        ask('validate', f'{len(grasps.grasps)} {hand} grasps, {count} points',
-            ValidateGrasps.Request(cloud=cloud, grasps=grasps))
+    if sampled.success:
+        ask('validate', f'{len(sampled.response.grasps.grasps)} {hand} grasps, {count} points',
+            ValidateGrasps.Request(cloud=cloud, grasps=sampled.response.grasps))
     candidates = PlanSettings().max_candidates
     if runner.set_selector_parameter('validation', 'all'):
         try:
