@@ -207,6 +207,9 @@ def test_action_reports_each_stage_and_can_be_cancelled(graph, mug_points):
     # best-first validation (the default) needs the affordance map before physics: segment comes first then
     assert stages[:4] in (['sample', 'validate', 'segment', 'select'],
                           ['sample', 'segment', 'validate', 'select'])
+    # A plan of 32 candidates can end (0.5 s on an idle machine) before the cancel arrives: 512 candidates
+    # keep the sampler busy for about a second, while the plan waits on it and looks at the cancel.
+    goal.num_candidates = 512
     cancelled_goal = action.send_goal_async(goal)
     assert client.spin_until(cancelled_goal.done, 20.0)
     handle = cancelled_goal.result()
