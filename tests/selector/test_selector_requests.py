@@ -1,4 +1,6 @@
 """selector_node on its own answers every bad request with a reason, and names a missing peer's stage."""
+import time
+
 import numpy as np
 import pytest
 from dexgrasp_msgs.srv import PlanFunctionalGrasp
@@ -17,9 +19,28 @@ def selector(tmp_path_factory):
                        {'sample_timeout_s': 2.0, 'max_candidates': 512, 'service_wait_s': 2.0},
                        tmp_path_factory.mktemp('logs') / 'selector.log')
     client = RosClient(DOMAIN_ID)
+    _handshake(client)
     yield client
     client.close()
     node.stop()
+
+
+def _handshake(client, timeout_s: float = 60.0) -> None:
+    """Send empty plan requests (refused at once) until one is answered (as tests/ros_handshake.py).
+
+    The selector has just started: Fast DDS can drop its first answers (ros2/rmw_fastrtps#390), as it once
+    did this module's first case (no answer in 30 s).
+    """
+    probe = client.node.create_client(PlanFunctionalGrasp, SERVICE)
+    assert probe.wait_for_service(timeout_sec=timeout_s), f'{SERVICE} never came up'
+    deadline = time.monotonic() + timeout_s
+    while True:
+        future = probe.call_async(PlanFunctionalGrasp.Request())
+        if client.spin_until(future.done, 5.0):
+            break
+        probe.remove_pending_request(future)
+        assert time.monotonic() < deadline, f'{SERVICE} did not answer within {timeout_s:.0f} s of appearing'
+    client.node.destroy_client(probe)
 
 
 def _cloud(points=None):
