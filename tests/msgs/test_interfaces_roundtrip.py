@@ -35,7 +35,11 @@ def ros_context():
     node.destroy_node()
     rclpy.shutdown(context=context)
     peer.terminate()
-    peer.wait(timeout=10)
+    try:
+        peer.wait(timeout=10)
+    except subprocess.TimeoutExpired:   # the echo peer's MultiThreadedExecutor once hung in its shutdown: the
+        peer.kill()                     # round trips are what this module tests, not the helper's teardown
+        peer.wait(timeout=10)
 
 
 def _spin_until(executor, done, timeout_s=TIMEOUT_S):
