@@ -136,18 +136,17 @@ class MultiHandDiffuser(nn.Module):
         x = torch.randn((n, mask.shape[1]), generator=generator).to(device) * mask
         # Each grasp sees its own rotated copy of the cloud, so memory grows with the batch: denoise in parts.
         parts = [slice(start, start + MAX_BATCH) for start in range(0, n, MAX_BATCH)]
-        h = torch.cat([self._denoise(obs, spec, x[part], rotation[part], object_points, neighbours,
-                                     None if hold is None else hold[part], generator) for part in parts])
+        h = torch.cat([self._denoise(obs, spec, x[part], rotation[part], hand_class[part], mask[part],
+                                     object_points, neighbours, None if hold is None else hold[part],
+                                     generator) for part in parts])
         dof = int(mask[0].sum().item()) - 3
         translation = torch.einsum('bij,bj->bi', rotation, h[:, :3])
         return {'hand': spec.name, 'rotation': rotation, 'translation': translation, 'theta': h[:, 3:3 + dof],
                 'h_canonical': h}
 
-    def _denoise(self, obs: dict, spec, x, rotation, object_points, neighbours, hold,
+    def _denoise(self, obs: dict, spec, x, rotation, hand_class, mask, object_points, neighbours, hold,
                  generator) -> torch.Tensor:
         """Return the canonical poses h (n, 27) of one part of a batch: noise ``x`` (n, 27) denoised."""
-        hand_class = torch.full((len(x),), spec.class_id, dtype=torch.long, device=x.device)
-        mask = self.normalizer.joint_mask[hand_class]
         kind = obs.get('sampler', 'ddim')
         rotated = rotate_into_grasp_frame(object_points, rotation)
         condition = self.network.object_condition(rotated, neighbours, hold)
