@@ -10,7 +10,8 @@ from dexgrasp_affordance.segmenter import TaskSegmentation
 from dexgrasp_affordance.tasks import load_task_table
 from dexgrasp_hands.objects import estimate_normals, NORMAL_ORIENTATIONS
 from dexgrasp_selector.functional import (Ablation, afforded_tasks, judge, Judgement, paired_comparison,
-                                          procedural_object, real_object, summarize, task_dependence)
+                                          PosedHands, procedural_object, real_object, summarize,
+                                          task_dependence)
 from dexgrasp_selector.selection import free_points_touched
 
 
@@ -20,9 +21,9 @@ def mug():
 
 
 def _pad_over(obj, label, count=40, lift_m=0.003):
-    """Return a hand stand-in: points hovering over one labelled part, along its normals."""
+    """Return a hand stand-in: points hovering over one labelled part, along its normals, facing it."""
     index = np.flatnonzero(obj.labels == SEEN_LABELS.index(label))[:count]
-    return obj.points[index] + lift_m * obj.normals[index]
+    return PosedHands((obj.points[index] + lift_m * obj.normals[index])[None], -obj.normals[index][None])
 
 
 def test_held_out_objects_carry_labels_normals_and_their_tasks(mug):
@@ -37,15 +38,27 @@ def test_held_out_objects_carry_labels_normals_and_their_tasks(mug):
 def test_the_judge_wants_hold_contact_and_free_parts_untouched(mug):
     tasks = load_task_table()
     on_handle, on_rim = _pad_over(mug, 'grasp'), _pad_over(mug, 'pourable')
-    pour = judge(mug, tasks['pour'], np.stack([on_handle, on_rim]), np.array([True, True]))
+    pour = judge(mug, tasks['pour'], PosedHands.stack([on_handle[0], on_rim[0]]), np.array([True, True]))
     assert pour[0].success and pour[0].hold_contacts > 0 and pour[0].free_contacts == 0
     assert not pour[1].success and pour[1].free_contacts > 0
-    handed = judge(mug, tasks['hand_over'], on_handle[None], np.array([True]))[0]
+    handed = judge(mug, tasks['hand_over'], on_handle, np.array([True]))[0]
     assert not handed.success and handed.free_contacts > 0       # the receiver's handle is taken
-    assert not judge(mug, tasks['pour'], on_handle[None], np.array([False]))[0].success   # invalid
+    assert not judge(mug, tasks['pour'], on_handle, np.array([False]))[0].success   # invalid
     # A finger on the outer wall does not touch the inner wall 4 mm behind it (aligned distance).
-    on_wall = judge(mug, tasks['pour'], _pad_over(mug, 'wrap_grasp')[None], np.array([True]))[0]
+    on_wall = judge(mug, tasks['pour'], _pad_over(mug, 'wrap_grasp'), np.array([True]))[0]
     assert on_wall.success, on_wall
+
+
+def test_a_finger_pressed_into_the_mug_wall_does_not_touch_its_inside(mug):
+    """The refinement presses about 3 mm: by aligned distance alone the inside 1 mm away was touched."""
+    pour = load_task_table()['pour']
+    rim, pressed = _pad_over(mug, 'wrap_grasp', count=200, lift_m=0.0005), \
+        _pad_over(mug, 'wrap_grasp', count=200, lift_m=-0.003)
+    finger = PosedHands(np.concatenate([rim.points, pressed.points], axis=1),
+                        np.concatenate([rim.normals, pressed.normals], axis=1))
+    assert judge(mug, pour, finger, np.array([True]))[0].success
+    old = judge(mug, pour, finger, np.array([True]), facing=False)[0]
+    assert not old.success and old.free_contacts > 0
 
 
 def test_summaries_average_hands_and_count_task_dependent_choices():
@@ -71,6 +84,12 @@ def test_paired_comparison_counts_the_cases_that_changed():
     entry = paired_comparison(now, before)['full']
     assert (entry['cases'], entry['gained'], entry['lost']) == (3, 1, 1) and entry['p'] == 1.0
     assert entry['now'] == pytest.approx(200 / 3) and 'single' not in paired_comparison(now, before)
+    # Against a run from before the facing test, this run's old-judge verdicts are paired with it.
+    for r, old in zip(now, (False, True, True, True)):
+        r['success_old_judge'] = {'task': old}
+    entry = paired_comparison(now, before)['full']
+    assert (entry['gained'], entry['lost']) == (0, 0) and entry['now'] == pytest.approx(200 / 3)
+    assert paired_comparison(now, now)['full']['now'] == 75.0    # same judge: the current verdicts
 
 
 def test_a_held_out_ycb_scan_is_a_benchmark_object():
@@ -104,7 +123,7 @@ def test_a_body_grasp_keeps_the_inside_free_by_aligned_distance(mug):
     rim = mug.points[mug.labels == SEEN_LABELS.index('pourable')]
     wall = np.flatnonzero((mug.labels == SEEN_LABELS.index('wrap_grasp'))
                           & (cKDTree(rim).query(mug.points)[0] > 0.02))[:40]   # mid-wall, away from the rim
-    on_wall, on_rim = mug.points[wall] + 0.003 * mug.normals[wall], _pad_over(mug, 'pourable')
+    on_wall, on_rim = mug.points[wall] + 0.003 * mug.normals[wall], _pad_over(mug, 'pourable').points[0]
     hands = np.stack([on_wall, on_rim])
     aligned = free_points_touched(mug.points[free], hands, 0.015, mug.normals[free])
     plain = free_points_touched(mug.points[free], hands, 0.015)
@@ -139,8 +158,8 @@ def test_a_kettle_body_is_held_for_pour_and_its_spout_kept_free():
     wall = np.flatnonzero(kettle.labels == SEEN_LABELS.index('wrap_grasp'))
     spout = kettle.points[kettle.labels == SEEN_LABELS.index('pourable')]
     away = wall[cKDTree(spout).query(kettle.points[wall])[0] > 0.04][:40]    # wall points away from the spout
-    on_body = judge(kettle, tasks['pour'], (kettle.points[away] + 0.003 * kettle.normals[away])[None],
-                    np.array([True]))[0]
+    pad = PosedHands((kettle.points[away] + 0.003 * kettle.normals[away])[None], -kettle.normals[away][None])
+    on_body = judge(kettle, tasks['pour'], pad, np.array([True]))[0]
     assert on_body.success and on_body.free_contacts == 0
 
 

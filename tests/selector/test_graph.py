@@ -1,5 +1,6 @@
 """The four nodes as separate processes over real DDS: plans, concurrency, a dying peer, bag replay."""
 from pathlib import Path
+import re
 import threading
 import time
 
@@ -89,11 +90,13 @@ def test_plan_returns_a_valid_stamped_grasp(graph, mug_points):
     client, _, _ = graph
     response = client.call(PlanFunctionalGrasp, PLAN, _request(mug_points), timeout_s=300.0)
     _assert_valid_stamped(response, 'camera', 'allegro')
-    # run_graph's check against the example's true parts uses the selector's own contact rule.
+    # run_graph's check against the example's true parts counts contact as the functional judge does: the
+    # selector's aligned distance where the hand also faces the surface, so a subset of the selector's.
     labels = np.load(example_cloud_path())['part_labels']
     note = true_parts_note(response, mug_points.astype(np.float32), labels)
     quality = response.best_grasp.quality
-    assert f' of {quality.contact_points} contact points on hold parts' in note, (note, quality)
+    held, touched = map(int, re.search(r'(\d+) of (\d+) contact points on hold parts', note).groups())
+    assert held <= touched <= quality.contact_points, (note, quality)
 
 
 def test_two_concurrent_plans_are_both_answered_unmixed(graph, mug_points):

@@ -5,8 +5,8 @@ import trimesh
 
 from dexgrasp_hands.objects import sample_object_cloud
 from dexgrasp_selector.selection import (aligned_distance_dense, chamfer_distance_m2, contact_regions,
-                                         hold_part_cloud, select_functional_grasp, select_task_grasp,
-                                         SelectionConfig, SelectionError)
+                                         FACING_COS, hold_part_cloud, select_functional_grasp,
+                                         select_task_grasp, SelectionConfig, SelectionError)
 
 
 @pytest.fixture(scope='module')
@@ -35,6 +35,46 @@ def test_aligned_distance_favours_points_along_the_normal():
     config = SelectionConfig(contact_threshold_m=0.006)
     assert contact_regions(point, normal, np.array([[[0.0, 0.0, 0.005]]]), config)[0, 0]
     assert not contact_regions(point, normal, np.array([[[0.005, 0.0, 0.0]]]), config)[0, 0]
+
+
+def _thin_wall(thickness_m=0.004, n=400):
+    """Return a mug wall seen edge-on: outer face (normal +x) at x = 0, inner face (normal -x) behind."""
+    rng = np.random.default_rng(2)
+    yz = rng.uniform(-0.02, 0.02, size=(n, 2))
+    outer = np.column_stack([np.zeros(n), yz])
+    inner = np.column_stack([np.full(n, -thickness_m), yz])
+    normals = np.concatenate([np.tile([1.0, 0.0, 0.0], (n, 1)), np.tile([-1.0, 0.0, 0.0], (n, 1))])
+    return np.concatenate([outer, inner]), normals
+
+
+def test_a_finger_pressed_into_a_thin_wall_touches_its_outer_face_only():
+    points, normals = _thin_wall()
+    # The refinement's squeeze: the pad's rim 0.5 mm into the wall, its middle 3 mm.
+    pad = np.concatenate([_patch_hand(np.array([-depth, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), lift_m=0.0,
+                                      radius_m=0.005) for depth in (0.0005, 0.003)])
+    pad_normals = np.tile([-1.0, 0.0, 0.0], (len(pad), 1))       # the skin faces the outer face
+    inner = normals[:, 0] < 0
+    aligned_only = contact_regions(points, normals, pad[None], SelectionConfig())[0]
+    facing = contact_regions(points, normals, pad[None], SelectionConfig(facing_cos=FACING_COS),
+                             pad_normals[None])[0]
+    assert aligned_only[inner].any()               # 1 mm behind the inner face: e^2 mm < 10 mm
+    assert facing[~inner].sum() > 5 and not facing[inner].any()
+    off = contact_regions(points, normals, pad[None], SelectionConfig(facing_cos=1.0), pad_normals[None])[0]
+    np.testing.assert_array_equal(off, aligned_only)            # facing_cos 1: the test is off
+
+
+def test_a_finger_facing_a_free_part_still_blocks_it():
+    from dexgrasp_selector.selection import free_points_touched
+    points, normals = _thin_wall()
+    inner = normals[:, 0] < 0
+    # A finger in the opening, 5 mm in front of the inner face, its pad towards it.
+    pad = _patch_hand(np.array([-0.004, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), lift_m=0.005, radius_m=0.005)
+    pad_normals = np.tile([1.0, 0.0, 0.0], (len(pad), 1))
+    touched = free_points_touched(points[inner], pad[None], 0.015, normals[inner], 1.0, pad_normals[None],
+                                  FACING_COS)
+    assert touched[0] > 5
+    with pytest.raises(ValueError, match='facing_cos'):
+        SelectionConfig(facing_cos=1.5)
 
 
 def test_chamfer_is_zero_for_equal_sets_and_grows_with_offset():

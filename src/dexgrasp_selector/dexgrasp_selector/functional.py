@@ -10,9 +10,12 @@ cloud or one depth-camera view (hidden-point removal + range noise); the judge s
 * functional success = the chosen grasp is physically valid, it touches the object, at least half of its
   contact points are on the task's hold parts, and none is on a free part. Contact points are the
   ground-truth surface points whose aligned distance (the selector's contact rule, with the mesh's true
-  normals) to the densely sampled posed hand is under 1 cm: a finger hovering over the spout blocks it,
-  while the inner wall of a 4 mm mug wall behind a finger on the outer wall is not touched (plain distance
-  said it was, and failed every mug grasp for "pour");
+  normals) to the densely sampled posed hand is under 1 cm, where the hand's skin faces them (outward
+  normals opposed by more than 60 degrees): a finger hovering over the spout blocks it, while the inner
+  wall of a 4 mm mug wall behind a finger on the outer wall is not touched. Plain distance said it was,
+  and failed every mug grasp for "pour"; aligned distance alone still said so wherever the refinement had
+  pressed the finger 3 mm into the wall (2 of 321 valid mug grasps could pour; with the facing test, 40).
+  The report keeps that older judge's figure for the task rule beside the current one;
 * achievable = some valid candidate of the N is a functional success (what a perfect selector would get);
 * both rules run best-first, as the planner does by default: the rule ranks 256 candidates on the cloud
   before any physics and the first valid one in that order is chosen (validating 8 at a time, at most 64);
@@ -46,10 +49,11 @@ from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
-from .selection import contact_regions, FREE_CHECKS, hold_part_mask, HOLD_PART_MAX_SHARE, \
+from .selection import contact_regions, FACING_COS, FREE_CHECKS, hold_part_mask, HOLD_PART_MAX_SHARE, \
     HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
+JUDGE = SelectionConfig(JUDGE_CONTACT_M, facing_cos=FACING_COS)   # ... where the hand's skin faces it
 JUDGE_HAND_POINTS = 2048      # the judge's sampling of the hand surface (denser than the selector's 512)
 DENSE_POINTS = 6000           # ground-truth surface samples per object
 CLOUD_POINTS = 2048           # what the pipeline sees (a full cloud; a single view keeps what is visible)
@@ -163,11 +167,36 @@ class Judgement:
             and self.free_contacts == 0
 
 
-def judge(obj: LabelledObject, task: Task, hand_points: np.ndarray, valid: np.ndarray) -> list:
-    """Judge K posed hands (K, M, 3) against the ground-truth parts; one Judgement per hand."""
+@dataclass
+class PosedHands:
+    """K posed hand surface clouds: points and outward normals (K, M, 3)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+
+    def __len__(self) -> int:
+        """Return K."""
+        return len(self.points)
+
+    def __getitem__(self, index) -> 'PosedHands':
+        """Return the hands at ``index`` (an index array or a slice)."""
+        return PosedHands(self.points[index], self.normals[index])
+
+    @staticmethod
+    def stack(hands: list) -> 'PosedHands':
+        """Join single hands (each with M points) into one set."""
+        return PosedHands(np.stack([h.points for h in hands]), np.stack([h.normals for h in hands]))
+
+
+def judge(obj: LabelledObject, task: Task, hands: PosedHands, valid: np.ndarray, facing: bool = True) -> list:
+    """Judge K posed hands against the ground-truth parts; one Judgement per hand.
+
+    ``facing`` False: the older judge, contact by aligned distance alone (reported beside the current one).
+    """
     hold = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.hold])
     free = np.isin(obj.labels, [SEEN_LABELS.index(label) for label in task.free])
-    touching = contact_regions(obj.points, obj.normals, hand_points, SelectionConfig(JUDGE_CONTACT_M))
+    touching = contact_regions(obj.points, obj.normals, hands.points, JUDGE,
+                               hands.normals if facing else None)
     return [Judgement(bool(ok), int(t.sum()), int((t & hold).sum()), int((t & free).sum()))
             for t, ok in zip(touching, valid)]
 
@@ -185,6 +214,7 @@ class CaseResult:
     chosen: dict = field(default_factory=dict)     # task / paper [/ task_all / paper_all] -> index (-1: none)
     success: dict = field(default_factory=dict)    # mode -> functional success
     detail: dict = field(default_factory=dict)     # mode -> judgement fields
+    success_old_judge: dict = field(default_factory=dict)   # mode -> success by aligned distance alone
     understood: str = ''
     validated: dict = field(default_factory=dict)  # rule -> candidates best-first validated for its choice
     feasible: dict = field(default_factory=dict)   # task rule -> its choice holds and keeps free on the cloud
@@ -210,7 +240,9 @@ class Ablation:
     ``free_margin_m``: how close a hand point may come to a free part before it blocks it;
     ``unseen``: on a single view, the task rule also keeps the ``mirror``ed guess of the unseen side's free
     parts free (the selector's default), or ``none`` (what it sees only);
-    ``free_threshold``: the task rule's maybe-free grade (SelectionConfig; 1 or ``task_threshold``: off).
+    ``free_threshold``: the task rule's maybe-free grade (SelectionConfig; 1 or ``task_threshold``: off);
+    ``facing_cos``: the selector's facing test of contact (SelectionConfig; 1: off, contact by aligned
+    distance alone; the judge keeps its own).
     """
 
     normals: str = 'estimated'
@@ -221,6 +253,7 @@ class Ablation:
     free_margin_m: float = SelectionConfig.free_margin_m
     unseen: str = 'mirror'
     free_threshold: float = SelectionConfig.free_threshold
+    facing_cos: float = SelectionConfig.facing_cos
 
     def __post_init__(self):
         """Refuse unknown choices before any model loads."""
@@ -233,7 +266,8 @@ class Ablation:
         """Return the task rule's thresholds under this ablation (SelectionConfig validates them)."""
         return SelectionConfig(free_check=self.free_check, min_hold_fraction=self.min_hold_fraction,
                                preferred_hold_fraction=self.preferred_hold_fraction,
-                               free_margin_m=self.free_margin_m, free_threshold=self.free_threshold)
+                               free_margin_m=self.free_margin_m, free_threshold=self.free_threshold,
+                               facing_cos=self.facing_cos)
 
     def normals_of(self, cloud: np.ndarray, camera, true_normals: np.ndarray) -> np.ndarray:
         """Return the normals the selector works with."""
@@ -265,8 +299,8 @@ class _Verdicts:
         self.checked = np.zeros(n, dtype=bool)
         self.valid = np.zeros(n, dtype=bool)          # the pipeline's verdict (mesh or cloud model)
         self.true_valid = np.zeros(n, dtype=bool)     # on the true mesh
-        self.hands = [None] * n        # refined posed hand clouds (the sampling may give a few points fewer)
-        self.judged = [None] * n
+        self.hands = [None] * n        # refined PosedHands of one grasp (the selector's sampling)
+        self.judged = [None] * n       # the same, the judge's denser sampling
         self.mesh_target = bench.validator.prepare_object(mesh=obj.mesh)
         self.target = self.mesh_target if bench.physics == 'mesh' else \
             bench.validator.prepare_object(cloud=cloud)
@@ -284,18 +318,19 @@ class _Verdicts:
         else:                                         # the verdict that counts is on the true mesh
             truth, _ = self.bench.validator.validate(grasps, self.mesh_target)
             self.true_valid[todo] = np.asarray(truth.extras['valid'], dtype=bool)
-        for i, hand, judged in zip(todo, self.bench.posed(grasps.hand, validated, 512),
-                                   self.bench.posed(grasps.hand, validated, JUDGE_HAND_POINTS)):
-            self.hands[i], self.judged[i] = hand, judged
+        hands = self.bench.posed(grasps.hand, validated, 512)
+        judged = self.bench.posed(grasps.hand, validated, JUDGE_HAND_POINTS)
+        for k, i in enumerate(todo):
+            self.hands[i], self.judged[i] = hands[k], judged[k]
         self.checked[todo] = True
 
-    def hands_of(self, index) -> np.ndarray:
-        """(K, M, 3) selector hand clouds of validated candidates."""
-        return np.stack([self.hands[i] for i in index])
+    def hands_of(self, index) -> PosedHands:
+        """Selector hand clouds (K, M, 3) of validated candidates."""
+        return PosedHands.stack([self.hands[i] for i in index])
 
-    def judged_of(self, index) -> np.ndarray:
-        """(K, M', 3) judge hand clouds of validated candidates."""
-        return np.stack([self.judged[i] for i in index])
+    def judged_of(self, index) -> PosedHands:
+        """Judge hand clouds (K, M', 3) of validated candidates."""
+        return PosedHands.stack([self.judged[i] for i in index])
 
 
 class FunctionalBenchmark:
@@ -351,14 +386,15 @@ class FunctionalBenchmark:
         """Stop the physics workers."""
         self.validator.close()
 
-    def posed(self, hand: str, grasps, points: int) -> np.ndarray:
-        """(K, points, 3) hand surface clouds of a GraspSet (cached hand models)."""
+    def posed(self, hand: str, grasps, points: int) -> PosedHands:
+        """Hand surface clouds (K, points, 3) with normals of a GraspSet (cached hand models)."""
         key = (hand, points)
         if key not in self._hands:
             self._hands[key] = HandModel(hand, n_surface_points=points)
         model = self._hands[key]
         with torch.no_grad():
-            return model.surface_cloud(model.config_from_grasp_set(grasps)).points.numpy()
+            cloud = model.surface_cloud(model.config_from_grasp_set(grasps))
+        return PosedHands(cloud.points.numpy(), cloud.normals.numpy())
 
     def run_case(self, obj: LabelledObject, hand: str, view: str, case_seed: int) -> list:
         """Every afforded task of one (object, hand, view) on one set of candidates."""
@@ -403,7 +439,10 @@ class FunctionalBenchmark:
                     if index >= 0 else Judgement(False, 0, 0, 0)
                 case.success[mode] = judgement.success
                 case.detail[mode] = asdict(judgement)
-            case.hands = {mode: chosen_from[mode].hands[i] for mode, i in case.chosen.items() if i >= 0}
+                case.success_old_judge[mode] = index >= 0 and judge(
+                    obj, task, source.judged_of([index]), source.true_valid[[index]], facing=False)[0].success
+            case.hands = {mode: chosen_from[mode].hands[i].points for mode, i in case.chosen.items()
+                          if i >= 0}
             results.append(case)
         elapsed = time.perf_counter() - started
         for case in results:
@@ -450,10 +489,10 @@ class FunctionalBenchmark:
 
     def _rank(self, mode, cloud, normals, segmentation, hands, viewpoint=None):
         if mode == 'paper':
-            return select_functional_grasp(cloud, normals, segmentation.scores, segmentation.threshold, hands,
-                                           SelectionConfig(mode='paper'))
+            return select_functional_grasp(cloud, normals, segmentation.scores, segmentation.threshold,
+                                           hands.points, replace(self.config, mode='paper'), hands.normals)
         return select_task_grasp(cloud, normals, segmentation.hold, segmentation.free, TASK_REGION_THRESHOLD,
-                                 hands, self.config, viewpoint)
+                                 hands.points, self.config, viewpoint, hands.normals)
 
     def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts, viewpoint) -> tuple:
         """(chosen index or -1, candidates validated, feasible): rank before physics, validate in order.
@@ -506,7 +545,11 @@ def summarize(rows: list, hands=HAND_NAMES) -> dict:
                 continue
             entry = {mode: 100.0 * np.mean([r['success'][mode] for r in subset]) for mode in modes}
             achievable = [r['achievable'] for r in subset if r['achievable'] is not None]
-            entry.update(achievable=100.0 * np.mean(achievable) if achievable else float('nan'),
+            old_judge = [r['success_old_judge']['task'] for r in subset
+                         if 'task' in r.get('success_old_judge', {})]
+            entry.update(task_old_judge=100.0 * np.mean(old_judge) if len(old_judge) == len(subset)
+                         else float('nan'),
+                         achievable=100.0 * np.mean(achievable) if achievable else float('nan'),
                          cases=len(subset),
                          validated=float(np.mean([r['validated']['task'] for r in subset])))
             table[(view, hand)] = entry
@@ -554,19 +597,26 @@ def per_task(rows: list) -> dict:
             for key, value in out.items()}
 
 
+def same_judge(rows: list, before: list) -> bool:
+    """Return whether ``before`` was judged as ``rows`` are (False: it predates the facing test)."""
+    return all('success_old_judge' in r for r in before) or not all('success_old_judge' in r for r in rows)
+
+
 def paired_comparison(rows: list, before: list, mode: str = 'task') -> dict:
     """Per view: cases both runs judged, how many succeed only in ``rows`` / only in ``before``, sign test.
 
     Cases are matched by (object, hand, view, task); with the benchmark's seeds both runs saw the same
     rotations, clouds and candidates, so a difference is the change under test (p: two-sided sign test
-    on the discordant cases).
+    on the discordant cases). Against a run from before the facing test, this run's older-judge verdicts
+    are compared (one judge on both sides).
     """
     from scipy.stats import binomtest
+    ours = 'success' if same_judge(rows, before) else 'success_old_judge'
 
-    def keyed(table):
-        return {(r['object'], r['hand'], r['view'], r['task']): r['success'][mode] for r in table
-                if mode in r['success']}
-    now, then = keyed(rows), keyed(before)
+    def keyed(table, key='success'):
+        return {(r['object'], r['hand'], r['view'], r['task']): r[key][mode] for r in table
+                if mode in r.get(key, {})}
+    now, then = keyed(rows, ours), keyed(before)
     out = {}
     for view in VIEWS:
         common = [key for key in now if key[2] == view and key in then]

@@ -24,7 +24,7 @@ from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_arguments, UNGUIDED
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
                          JUDGE_CONTACT_M, load_results, paired_comparison,
-                         modes_in, per_task, random_rotation, summarize, task_dependence, VIEWS)
+                         modes_in, per_task, random_rotation, same_judge, summarize, task_dependence, VIEWS)
 from .selection import HOLD_PART_MAX_SHARE, HOLD_SAMPLING_SHARE
 
 
@@ -88,12 +88,17 @@ def parse_args(argv=None):
     ablation.add_argument('--unseen', choices=ABLATION_CHOICES['unseen'], default=Ablation.unseen,
                           help="single views: keep the mirrored guess of the unseen side's free parts free "
                                "(the selector's default) or judge by what is seen only")
+    ablation.add_argument('--facing-cos', type=float, default=Ablation.facing_cos,
+                          help="the selector counts a contact where the hand's and the object's normals have "
+                               "a dot product at most this (1: off, aligned distance alone; the judge keeps "
+                               "its own)")
     args = parser.parse_args(argv)
     try:
         args.ablation = Ablation(
             normals=args.normals, segmentation=args.segmentation, free_check=args.free_check,
             min_hold_fraction=args.min_hold_fraction, preferred_hold_fraction=args.preferred_hold_fraction,
-            free_margin_m=args.free_margin_m, unseen=args.unseen, free_threshold=args.free_threshold)
+            free_margin_m=args.free_margin_m, unseen=args.unseen, free_threshold=args.free_threshold,
+            facing_cos=args.facing_cos)
         args.guidance_config = guidance_from_arguments(args, UNGUIDED)
     except ValueError as error:   # GuidanceConfigError is one
         parser.error(str(error))
@@ -162,7 +167,7 @@ def subset_flag(name: str, chosen, everything) -> str:
 def ablation_flags(ablation: Ablation) -> str:
     """Return the command-line flags of the ablations that differ from the pipeline's own."""
     names = tuple(ABLATION_CHOICES) + ('min_hold_fraction', 'preferred_hold_fraction', 'free_margin_m',
-                                       'free_threshold')
+                                       'free_threshold', 'facing_cos')
     return ''.join(f' --{name.replace("_", "-")} {getattr(ablation, name)}' for name in names
                    if getattr(ablation, name) != getattr(Ablation(), name))
 
@@ -229,17 +234,20 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
              + ('on the true mesh.' if args.physics == 'mesh' else
                 'on the collision model of the cloud, the chosen grasp re-judged on the true mesh.'), '',
              'Functional success: physically valid, touching, at least half of its contact points '
-             f'(ground-truth points within {JUDGE_CONTACT_M * 1000:.0f} mm aligned distance of the hand) '
-             'on hold parts, none on a free part. Both rules run best-first over the same '
-             f'{args.best_first_candidates} sampled candidates. Percent of (object, task) cases.', '',
+             f'(ground-truth points within {JUDGE_CONTACT_M * 1000:.0f} mm aligned distance of the hand, '
+             'where the hand faces them) on hold parts, none on a free part. Both rules run best-first over '
+             f'the same {args.best_first_candidates} sampled candidates. Percent of (object, task) cases. '
+             '*Old judge*: the task rule\'s choices judged by aligned distance alone, as before the facing '
+             'test (a finger pressed into a thin wall touched the inside).', '',
              '| view | hand | cases | ' + ' | '.join(MODE_TITLES[m] for m in modes)
-             + ' | achievable | validated (task rule) |',
-             '|---|---|---:|' + '---:|' * (len(modes) + 2)]
+             + ' | task rule, old judge | achievable | validated (task rule) |',
+             '|---|---|---:|' + '---:|' * (len(modes) + 3)]
     for (view, hand), entry in table.items():
         bold = '**' if hand == 'mean' else ''
         cells = ' | '.join(f'{bold}{entry[m]:.1f}{bold}' for m in modes)
         lines.append(f'| {view} | {bold}{hand}{bold} | {entry["cases"]:.0f} | {cells} | '
-                     f'{entry["achievable"]:.1f} | {entry["validated"]:.1f} |')
+                     f'{entry["task_old_judge"]:.1f} | {entry["achievable"]:.1f} | '
+                     f'{entry["validated"]:.1f} |')
     lines += ['', '## Does the task change the grasp?', '',
               'Pairs of tasks with different hold/free parts on the same candidates whose chosen grasps '
               'differ.', '', '| view | rule | differ | pairs |', '|---|---|---:|---:|']
@@ -281,7 +289,9 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
 
 def paired_lines(rows: list, before: list, folder: Path) -> list:
     """Report lines comparing the task rule's successes with another run's on the same cases."""
-    lines = ['', f'## Against `{folder}` (task rule, the same cases)', '',
+    judged = '' if same_judge(rows, before) else \
+        '; that run predates the facing test, so both sides are judged by the old judge'
+    lines = ['', f'## Against `{folder}` (task rule, the same cases{judged})', '',
              '| view | cases | this run | that run | succeed only here | only there | sign test p |',
              '|---|---:|---:|---:|---:|---:|---:|']
     for view, entry in paired_comparison(rows, before).items():

@@ -194,21 +194,23 @@ def _posed_hand(response, surface_points: int = 512) -> tuple:
 def true_parts_note(response, cloud_points: np.ndarray, part_labels: np.ndarray, viewpoint=None) -> str:
     """Say how the chosen grasp sits on the cloud's true parts (an example's ``part_labels``).
 
-    The selector's own contact and free-margin rules, on the truth instead of the network's parts;
+    The functional judge's contact rule (aligned distance where the hand faces the surface) and the
+    selector's free margin, on the truth instead of the network's parts;
     ``viewpoint``: the camera of a single view (its normals face it, as the selector's do).
     """
     from dexgrasp_hands.objects import estimate_normals
-    from dexgrasp_selector.selection import SelectionConfig, contact_regions, free_points_touched
+    from dexgrasp_selector.selection import contact_regions, FACING_COS, free_points_touched, SelectionConfig
     model, config = _posed_hand(response)
-    hand = model.surface_cloud(config).points.numpy()
+    posed = model.surface_cloud(config)
+    hand, hand_normals = posed.points.numpy(), posed.normals.numpy()
     normals = estimate_normals(cloud_points, viewpoint=viewpoint)
-    rules = SelectionConfig()
-    contact = contact_regions(cloud_points, normals, hand, rules)[0]
+    rules = SelectionConfig(facing_cos=FACING_COS)       # contact as the functional judge counts it
+    contact = contact_regions(cloud_points, normals, hand, rules, hand_normals)[0]
     task = response.affordance_map
     hold = np.isin(part_labels, list(task.hold_labels))
     free = np.isin(part_labels, list(task.free_labels))
     touched = free_points_touched(cloud_points[free], hand, rules.free_margin_m, normals[free],
-                                  rules.aligned_gamma)[0]
+                                  rules.aligned_gamma, hand_normals, rules.facing_cos)[0]
     labels, counts = np.unique(part_labels[contact], return_counts=True)
     parts = ', '.join(f'{label} {n}' for label, n in zip(labels, counts))
     return (f'on the true parts: {int(contact[hold].sum())} of {int(contact.sum())} contact points on hold '

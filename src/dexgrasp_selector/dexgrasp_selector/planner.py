@@ -310,7 +310,8 @@ class Planner:
         except GraspMessageError as error:
             raise PlanError('select', f'unreadable grasps: {error}') from error
         with torch.no_grad():
-            hand_points = model.surface_cloud(model.config_from_grasp_set(grasp_set)).points.numpy()
+            hand = model.surface_cloud(model.config_from_grasp_set(grasp_set))
+        hand_points, hand_normals = hand.points.numpy(), hand.normals.numpy()   # contact where the hand faces
         fields = _fields_on(points, affordance_map)
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
@@ -323,8 +324,9 @@ class Planner:
                                          'than task semantics?); set selection_mode to paper')
                 return select_task_grasp(points, normals, fields['hold'], fields.get('free'),
                                          affordance_map.task_threshold, hand_points, config,
-                                         self.settings.viewpoint)
-            return select_functional_grasp(points, normals, fields['score'], threshold, hand_points, config)
+                                         self.settings.viewpoint, hand_normals)
+            return select_functional_grasp(points, normals, fields['score'], threshold, hand_points, config,
+                                           hand_normals)
         except SelectionError as error:
             raise PlanError('select', str(error)) from error
 

@@ -6,7 +6,15 @@
   surface counts up to e^(2 gamma) times farther, so points that merely pass by do not count as contact.
   Since the factor is at least 1, only hand points within the threshold in plain distance can count: a
   KD-tree finds those pairs, and the aligned distance is evaluated on them alone (same masks as the dense
-  K x N x M evaluation, a small fraction of the work).
+  K x N x M evaluation, a small fraction of the work). With the posed hand's outward normals, a pair
+  counts only where the hand's skin faces the surface (normals opposed by more than 60 degrees,
+  ``facing_cos``): the refinement presses fingers about 3 mm into the object, so a finger on the outer wall
+  of a mug with a 4 mm wall ended up 1 mm from the inner wall, in aligned distance inside the threshold
+  (a factor e^2 over 1 mm), and "touched" the inside it cannot reach; its normal points the same way as the
+  inner wall's, so the facing test drops it, while a finger over the rim or in the opening faces the
+  surface and still counts. The functional benchmark's judge counts contact so (``FACING_COS``); the
+  selector's default is off (``facing_cos`` 1): it ranks the sampled, unrefined hands, which sink into the
+  cloud, and there the test changed no case on balance.
 * ``task`` mode (default): the task names parts to hold and parts to keep free. A grasp *keeps the free
   parts free* when no free-region point has a hand point within ``free_margin_m`` by aligned distance
   (``free_check: aligned``, default): a finger over the spout or in the opening blocks it, a finger on
@@ -39,7 +47,7 @@ from scipy.spatial import cKDTree
 from dexgrasp_hands.objects import mirrored_unseen_side
 
 SELECTION_MODES = ('task', 'paper')
-FREE_CHECKS = ('aligned', 'distance')
+FREE_CHECKS = ('aligned', 'distance', 'facing')
 # When no point has a hold label as its arg-max (a small handle the network calls wrap_grasp), the hold region
 # falls back to the points whose best hold label is at least half as likely as their winner; the selection
 # says so (``Selection.hold_relaxed``) instead of refusing.
@@ -54,6 +62,10 @@ HOLD_PART_MAX_SHARE = 0.4
 # The share of a plan's candidates sampled on such a part (selector_node's hold_sampling, the benchmark's
 # --hold-sampling): measured on the functional benchmark, selector README.
 HOLD_SAMPLING_SHARE = 0.5
+# Contact where the hand's skin faces the surface: outward normals opposed by more than 60 degrees. The
+# functional judge counts contact so; the selector may (``facing_cos``), off by default: it reads unrefined
+# hands that sink into the cloud, and on the functional benchmark the test changed nothing there (README).
+FACING_COS = -0.5
 
 
 class SelectionError(ValueError):
@@ -73,11 +85,14 @@ class SelectionConfig:
     min_hold_fraction: float = 0.0    # task mode: share of a grasp's contact that must be on hold parts
     preferred_hold_fraction: float = 0.0  # task mode: among feasible grasps, those with this share go first
     free_threshold: float = 0.3       # task mode: maybe free from this free score (surely: task_threshold)
+    facing_cos: float = 1.0           # with hand normals, a pair counts if n_hand . n_object <= this (1: off)
 
     def __post_init__(self):
         """Refuse an unknown mode or free check, a share outside [0, 1] or a negative margin at once."""
         if self.free_margin_m < 0.0:
             raise ValueError(f'free_margin_m {self.free_margin_m}; expected >= 0')
+        if not -1.0 <= self.facing_cos <= 1.0:
+            raise ValueError(f'facing_cos {self.facing_cos}; expected a cosine in [-1, 1]')
         if not 0.0 < self.free_threshold <= 1.0:
             raise ValueError(f'free_threshold {self.free_threshold}; expected a score in (0, 1]')
         for name in ('min_hold_fraction', 'preferred_hold_fraction'):
@@ -126,8 +141,12 @@ class Selection:
 
 
 def contact_regions(object_points: np.ndarray, object_normals: np.ndarray, hand_points: np.ndarray,
-                    config: SelectionConfig) -> np.ndarray:
-    """Boolean contact masks (K, N) of object points for K posed hand clouds (K, M, 3)."""
+                    config: SelectionConfig, hand_normals: np.ndarray | None = None) -> np.ndarray:
+    """Boolean contact masks (K, N) of object points for K posed hand clouds (K, M, 3).
+
+    ``hand_normals`` (K, M, 3), the hand's outward normals: only pairs whose normals are opposed
+    (``config.facing_cos``) count; without them, every pair within the aligned distance does.
+    """
     points = np.asarray(object_points, dtype=np.float64)
     normals = np.asarray(object_normals, dtype=np.float64)
     masks = np.zeros((len(hand_points), len(points)), dtype=bool)
@@ -140,8 +159,11 @@ def contact_regions(object_points: np.ndarray, object_normals: np.ndarray, hand_
             continue
         obj, hnd, distance = pairs['i'], pairs['j'], np.maximum(pairs['v'], 1e-9)
         cosine = ((hand[hnd] - points[obj]) * normals[obj]).sum(-1) / distance
-        aligned = np.exp(config.aligned_gamma * (1.0 - cosine)) * distance
-        masks[k, obj[aligned < config.contact_threshold_m]] = True
+        touching = np.exp(config.aligned_gamma * (1.0 - cosine)) * distance < config.contact_threshold_m
+        if hand_normals is not None:
+            facing = (np.asarray(hand_normals[k], dtype=np.float64)[hnd] * normals[obj]).sum(-1)
+            touching &= facing <= config.facing_cos
+        masks[k, obj[touching]] = True
     return masks
 
 
@@ -163,17 +185,20 @@ def chamfer_distance_m2(region_a: np.ndarray, region_b: np.ndarray, tree_b: cKDT
 
 
 def free_points_touched(free_points: np.ndarray, hand_points: np.ndarray, margin_m: float,
-                        free_normals: np.ndarray | None = None, gamma: float = 1.0) -> np.ndarray:
+                        free_normals: np.ndarray | None = None, gamma: float = 1.0,
+                        hand_normals: np.ndarray | None = None, facing_cos: float = 1.0) -> np.ndarray:
     """(K,) how many free-region points have a posed hand (K, M, 3) within ``margin_m``.
 
     With ``free_normals`` the margin is in aligned distance (a hand point beside or behind the surface
-    counts up to e^(2 gamma) times farther), else in plain distance.
+    counts up to e^(2 gamma) times farther), and with ``hand_normals`` too only where the hand faces the
+    part (``contact_regions``); else in plain distance.
     """
     if len(free_points) == 0:
         return np.zeros(len(hand_points), dtype=np.int64)
     if free_normals is not None:
-        near = SelectionConfig(contact_threshold_m=margin_m, aligned_gamma=gamma)
-        return contact_regions(free_points, free_normals, hand_points, near).sum(axis=1).astype(np.int64)
+        near = SelectionConfig(contact_threshold_m=margin_m, aligned_gamma=gamma, facing_cos=facing_cos)
+        return contact_regions(free_points, free_normals, hand_points, near,
+                               hand_normals).sum(axis=1).astype(np.int64)
     touched = []
     for hand in hand_points:
         distance, _ = cKDTree(hand).query(free_points, distance_upper_bound=margin_m)
@@ -191,11 +216,12 @@ def affordance_region(scores: np.ndarray, threshold: float, what: str = 'afforda
     return mask
 
 
-def _contacts_and_chamfer(object_points, object_normals, hand_points, target_mask, config) -> tuple:
+def _contacts_and_chamfer(object_points, object_normals, hand_points, target_mask, config,
+                          hand_normals=None) -> tuple:
     """Return (contact masks, counts, Chamfer to the target, grasps with contact); raise when none touches."""
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
-    masks = contact_regions(object_points, object_normals, hand_points, config)
+    masks = contact_regions(object_points, object_normals, hand_points, config, hand_normals)
     counts = masks.sum(axis=1)
     chamfer = _chamfer_to(object_points, masks, counts, target_mask, config)
     return masks, counts, chamfer, _touching(counts, config)
@@ -222,21 +248,25 @@ def _touching(counts, config) -> np.ndarray:
 
 def select_functional_grasp(object_points: np.ndarray, object_normals: np.ndarray,
                             affordance_scores: np.ndarray, affordance_threshold: float,
-                            hand_points: np.ndarray, config: SelectionConfig = SelectionConfig()
-                            ) -> Selection:
-    """Rank K valid grasps (posed hand clouds (K, M, 3)) by Chamfer distance to the region (paper rule)."""
+                            hand_points: np.ndarray, config: SelectionConfig = SelectionConfig(),
+                            hand_normals: np.ndarray | None = None) -> Selection:
+    """Rank K valid grasps (posed hand clouds (K, M, 3)) by Chamfer distance to the region (paper rule).
+
+    ``hand_normals`` (K, M, 3): contact only where the hand faces the surface (``contact_regions``).
+    """
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
     affordance_mask = affordance_region(affordance_scores, affordance_threshold)
     masks, counts, chamfer, with_contact = _contacts_and_chamfer(object_points, object_normals, hand_points,
-                                                                 affordance_mask, config)
+                                                                 affordance_mask, config, hand_normals)
     order = with_contact[np.argsort(chamfer[with_contact], kind='stable')]
     return Selection(order, chamfer, counts, masks, affordance_mask)
 
 
 def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hold_scores: np.ndarray,
                       free_scores: np.ndarray, region_threshold: float, hand_points: np.ndarray,
-                      config: SelectionConfig = SelectionConfig(), viewpoint=None) -> Selection:
+                      config: SelectionConfig = SelectionConfig(), viewpoint=None,
+                      hand_normals: np.ndarray | None = None) -> Selection:
     """Task rule: hold the hold parts, keep the free parts free; Chamfer to the hold region breaks ties.
 
     Free parts come in two grades: *surely free*, ``free_scores >= region_threshold`` (a free label is the
@@ -256,20 +286,24 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     ``viewpoint`` (a single view's camera in the cloud's frame) adds the free parts of a guessed unseen
     side, the seen side mirrored about the object's middle: most failures on single views were fingers on
     a spout or rim the camera did not see. The guess only ever forbids, it never counts as held.
+
+    ``hand_normals`` (K, M, 3): contact and free points touched count only where the hand faces the surface
+    (``contact_regions``), as the functional benchmark's judge counts them.
     """
     if len(hand_points) == 0:
         raise SelectionError('no physically valid grasp to choose from')
     free_scores = np.zeros(len(object_points)) if free_scores is None else np.asarray(free_scores)
-    masks = contact_regions(object_points, object_normals, hand_points, config)
+    masks = contact_regions(object_points, object_normals, hand_points, config, hand_normals)
     counts = masks.sum(axis=1)
     unseen = None if viewpoint is None else _unseen_side(object_points, object_normals, viewpoint)
+    hands = (hand_points, hand_normals)
     sure = _task_grade(object_points, object_normals, hold_scores, free_scores >= region_threshold,
-                       region_threshold, masks, counts, hand_points, config, unseen)
+                       region_threshold, masks, counts, hands, config, unseen)
     if sure is None:
         raise SelectionError('the hold region is empty: no point scores a hold label')
     maybe = sure if config.free_threshold >= region_threshold else _task_grade(
         object_points, object_normals, hold_scores, free_scores >= config.free_threshold, region_threshold,
-        masks, counts, hand_points, config, unseen)
+        masks, counts, hands, config, unseen)
     keeps_maybe = sure.feasible & (maybe.feasible if maybe is not None else False)
     chamfer = np.where(keeps_maybe, maybe.chamfer if maybe is not None else np.inf, sure.chamfer)
     hold_contacts = np.where(keeps_maybe, maybe.hold_contacts if maybe is not None else 0, sure.hold_contacts)
@@ -301,9 +335,12 @@ class _Grade:
         return self.holds & (self.touched == 0)
 
 
-def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, counts, hand_points, config,
+def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks, counts, hands, config,
                 unseen) -> '_Grade | None':
-    """Return the hold region, contact on it and free points touched for one free region (None: no hold)."""
+    """Return the hold region, contact on it and free points touched for one free region (None: no hold).
+
+    ``hands``: (posed hand points, their normals or None).
+    """
     # A point scored both held and free counts as free: blocking a free part is the worse mistake.
     hold_scores = np.where(free_mask, 0.0, hold_scores)
     relaxed = not (hold_scores >= region_threshold).any()
@@ -314,9 +351,11 @@ def _task_grade(points, normals, hold_scores, free_mask, region_threshold, masks
     hold_contacts = (masks & hold_mask).sum(axis=1)
     holds = (hold_contacts >= 1) & (hold_contacts >= config.min_hold_fraction * counts)
     free_points, free_normals = _free_region(points, normals, free_mask, unseen)
-    aligned_normals = free_normals if config.free_check == 'aligned' else None
+    aligned_normals = None if config.free_check == 'distance' else free_normals
+    hand_points, hand_normals = hands
+    facing_normals = hand_normals if config.free_check == 'facing' else None
     touched = free_points_touched(free_points, hand_points, config.free_margin_m, aligned_normals,
-                                  config.aligned_gamma)
+                                  config.aligned_gamma, facing_normals, config.facing_cos)
     return _Grade(free_mask, hold_mask, relaxed, chamfer, hold_contacts, holds, touched,
                   len(free_points) - int(free_mask.sum()))
 

@@ -85,7 +85,8 @@ PARAMETERS = {
         'that keep the maybe-free points free too come first; 1: surely free points only', 0.01, 1.0)),
     'free_check': ('aligned', ParameterDescriptor(description=(
         "task mode: 'aligned': the margin is in aligned distance, so only a hand point in front of a free "
-        "part blocks it (a finger on a mug's outer wall leaves the inside free); 'distance': plain distance"),
+        "part blocks it (a finger on a mug's outer wall leaves the inside free); 'distance': plain distance; "
+        "'facing': aligned, and only where the hand faces the part (facing_cos)"),
         additional_constraints=f'one of {FREE_CHECKS}')),
     'single_view': (False, ParameterDescriptor(description=(
         'the cloud is one depth view in its camera frame: the frame origin is the viewpoint, and the '
@@ -104,6 +105,12 @@ PARAMETERS = {
         'whole-cloud ones; 0: none', 0.0, 0.9)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
+    'facing_cos': (SelectionConfig.facing_cos, _float(
+        "a hand point is in contact with an object point only where the hand's outward normal and the "
+        "object's have a dot product at most this (opposed: the skin faces the surface, so a finger pressed "
+        'into a thin wall does not touch the inside behind it; the functional judge uses -0.5); 1: off, '
+        'the default (on the unrefined candidates it changed nothing on the functional benchmark)',
+        -1.0, 1.0)),
     'affordance_threshold': (-1.0, _float('score for the affordance region; < 0: the affordance node\'s',
                                           -1.0, 1.0)),
     'cloud_topic': (CLOUD_TOPIC, ParameterDescriptor(
@@ -199,7 +206,8 @@ class SelectorNode(Node):
             affordance_threshold=value('affordance_threshold'),
             selection=SelectionConfig(contact_threshold_m=value('contact_threshold_m'),
                                       mode=value('selection_mode'), free_margin_m=value('free_margin_m'),
-                                      free_check=value('free_check'), free_threshold=value('free_threshold')),
+                                      free_check=value('free_check'), free_threshold=value('free_threshold'),
+                                      facing_cos=value('facing_cos')),
             viewpoint=viewpoint_of(value('single_view')),
             validation=value('validation'), validate_batch=value('validate_batch'),
             best_first_k=value('best_first_k'), max_validated=value('max_validated'),
