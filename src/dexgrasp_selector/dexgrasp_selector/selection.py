@@ -14,7 +14,7 @@
   inner wall's, so the facing test drops it, while a finger over the rim or in the opening faces the
   surface and still counts. The functional benchmark's judge counts contact so (``FACING_COS``); the
   selector's default is off (``facing_cos`` 1): it ranks the sampled, unrefined hands, which sink into the
-  cloud, and there the test changed no case on balance.
+  cloud; there the test on contact alone changed nothing and on the free parts too it lost cases (README).
 * ``task`` mode (default): the task names parts to hold and parts to keep free. A grasp *keeps the free
   parts free* when no free-region point has a hand point within ``free_margin_m`` by aligned distance
   (``free_check: aligned``, default): a finger over the spout or in the opening blocks it, a finger on
@@ -64,7 +64,7 @@ HOLD_PART_MAX_SHARE = 0.4
 HOLD_SAMPLING_SHARE = 0.5
 # Contact where the hand's skin faces the surface: outward normals opposed by more than 60 degrees. The
 # functional judge counts contact so; the selector may (``facing_cos``), off by default: it reads unrefined
-# hands that sink into the cloud, and on the functional benchmark the test changed nothing there (README).
+# hands that sink into the cloud, and on the functional benchmark the test did not help there (README).
 FACING_COS = -0.5
 
 
@@ -160,7 +160,7 @@ def contact_regions(object_points: np.ndarray, object_normals: np.ndarray, hand_
         obj, hnd, distance = pairs['i'], pairs['j'], np.maximum(pairs['v'], 1e-9)
         cosine = ((hand[hnd] - points[obj]) * normals[obj]).sum(-1) / distance
         touching = np.exp(config.aligned_gamma * (1.0 - cosine)) * distance < config.contact_threshold_m
-        if hand_normals is not None:
+        if hand_normals is not None and config.facing_cos < 1.0:     # 1: off (a dot may round above 1)
             facing = (np.asarray(hand_normals[k], dtype=np.float64)[hnd] * normals[obj]).sum(-1)
             touching &= facing <= config.facing_cos
         masks[k, obj[touching]] = True
