@@ -189,10 +189,13 @@ def test_empty_request_cloud_uses_the_latest_camera_cloud(graph, mug_points):
                                           seed=0)
     response = client.call(PlanFunctionalGrasp, PLAN, request, timeout_s=300.0)
     _assert_valid_stamped(response, 'head_camera', 'allegro')
-    assert client.spin_until(lambda: bool(markers), 20.0)
-    namespaces = {marker.ns for marker in markers[-1].markers}
-    assert {'hand', 'affordance', 'contact'} <= namespaces
-    assert all(m.header.frame_id == 'head_camera' for m in markers[-1].markers if m.ns)
+    # Markers are drawn after the answer, so a late array of an earlier test's plan may still come first:
+    # wait for this plan's, in the camera cloud's frame, and check that no array mixes frames.
+    frames = lambda array: {m.header.frame_id for m in array.markers if m.ns}  # noqa: E731
+    assert client.spin_until(lambda: any(frames(array) == {'head_camera'} for array in markers), 20.0)
+    ours = next(array for array in markers if frames(array) == {'head_camera'})
+    assert {'hand', 'affordance', 'contact'} <= {marker.ns for marker in ours.markers}
+    assert all(len(frames(array)) <= 1 for array in markers)
 
 
 def test_action_reports_each_stage_and_can_be_cancelled(graph, mug_points):
