@@ -174,10 +174,6 @@ class PosedHands:
     points: np.ndarray
     normals: np.ndarray
 
-    def __len__(self) -> int:
-        """Return K."""
-        return len(self.points)
-
     def __getitem__(self, index) -> 'PosedHands':
         """Return the hands at ``index`` (an index array or a slice)."""
         return PosedHands(self.points[index], self.normals[index])
