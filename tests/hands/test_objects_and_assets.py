@@ -5,13 +5,35 @@ import pytest
 from mesh_distance import mesh_distance
 
 from dexgrasp_hands import assets
-from dexgrasp_hands.objects import load_object, multidex_split, sample_object_cloud, UnknownObject
+from dexgrasp_hands.objects import evaluation_only, load_object, multidex_split, named_objects, \
+    sample_object_cloud, UnknownObject, WIDE_HELD_OUT, wide_split
 
 
 def test_split_has_48_train_and_10_test_objects():
     split = multidex_split()
     assert len(split['train']) == 48 and len(split['test']) == 10
     assert not set(split['train']) & set(split['test'])
+
+
+def test_the_wide_split_keeps_every_evaluation_object_out_of_training():
+    """Issue 30: the wide training set adds every other installed object, never a test or held-out one."""
+    split, wide = multidex_split(), wide_split()
+    assert wide['train'][:48] == split['train'] and wide['holdout'] == list(WIDE_HELD_OUT)
+    assert len(wide['train']) > 80 and len(set(wide['train'])) == len(wide['train'])
+    assert not set(wide['train']) & (set(split['test']) | set(WIDE_HELD_OUT))
+    assert not any(name.endswith('cups') for name in wide['train'])       # the held-out cup's other sizes
+    assert evaluation_only(wide['train']) == [] and evaluation_only(['ycb+mug', 'contactdb+apple']) \
+        == ['ycb+mug', 'contactdb+apple']
+    for name in WIDE_HELD_OUT + ('ycb+072-b_toy_airplane',):
+        assert len(load_object(name).mesh.faces) > 100
+
+
+def test_named_object_sets_expand_in_order_without_duplicates():
+    assert named_objects(['test']) == multidex_split()['test']
+    assert named_objects(['ycb+mug', 'wide-holdout'])[:2] == ['ycb+mug', 'contactdb+mug']
+    assert len(named_objects(['wide-holdout', 'ycb+mug'])) == len(WIDE_HELD_OUT)
+    assert load_object('ycb+065-j_cups').source_path.name == '065-j_cups.stl'     # one part of a set
+    assert load_object('ycb+cups').source_path.name == '065-a_cups.stl'
 
 
 @pytest.mark.parametrize('name', ['contactdb+mug', 'contactdb+door_knob', 'ycb+baseball', 'ycb+toy_airplane'])

@@ -43,6 +43,21 @@ def test_mean_over_hands_and_report_files(tmp_path):
     assert "paper's 4 hands" not in table                     # two hands: the mean is all there is
 
 
+def test_every_hand_and_object_pair_is_reported_and_a_pair_at_zero_stands_out(tmp_path):
+    """Issue 30's goal 'no (hand, object) pair at 0' needs the pairs, not only the hand means."""
+    from dexgrasp_sampler.tables import report_from_dict
+    import json
+    results = [_result([True, True, False, False], np.zeros((4, 1)), [0.001, 0.02, 0.0, 0.0], name='a'),
+               _result([False] * 4, np.zeros((4, 1)), np.zeros(4), name='b')]
+    evaluation = report('fullset', results, {}, bootstrap=20)
+    assert evaluation.per_pair == {'allegro': {'a': [2, 1, 4], 'b': [0, 0, 4]}}
+    save([evaluation], tmp_path)
+    pairs = (tmp_path / 'pairs.md').read_text()
+    assert '| a | 50 (25) |' in pairs and '| b | **0 (0)** |' in pairs and '1 of 2 (hand, object)' in pairs
+    loaded = report_from_dict(json.loads((tmp_path / 'results.json').read_text())[0])
+    assert loaded.per_pair == evaluation.per_pair
+
+
 def test_the_table_adds_the_mean_over_the_papers_four_hands_when_robotiq_is_in_it():
     hands = {'ezgripper': [True, True], 'barrett': [True, False], 'robotiq_3finger': [False, False],
              'allegro': [True, False], 'shadowhand': [False, False]}

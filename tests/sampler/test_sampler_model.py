@@ -168,3 +168,16 @@ def test_weight_average_forgets_the_first_weights():
     assert ema_decay(1, 0.999) < 0.2 and ema_decay(10 ** 6, 0.999) == 0.999
     kept = np.prod([ema_decay(i, 0.999) for i in range(1, 1001)])   # share of the first weights at 1000
     assert kept < 0.01
+
+
+def test_training_refuses_objects_kept_for_evaluation(tmp_path):
+    """The test split and the wide held-out set (issue 30) keep their meaning only if no model saw them."""
+    from dexgrasp_sampler.config import TrainConfig
+    from dexgrasp_sampler.dataset import load_training_data
+    from dexgrasp_hands.objects import multidex_split
+    trained_on = multidex_split()['train'][0]
+    for objects in (('ycb+mug',), (trained_on, 'test'), ('wide-holdout',), ('contactdb+apple',)):
+        with pytest.raises(ValueError, match='kept for evaluation'):
+            load_training_data(TrainConfig(data_root=str(tmp_path), objects=objects), 256)
+    with pytest.raises(FileNotFoundError):      # a training object passes the check; there is no data here
+        load_training_data(TrainConfig(data_root=str(tmp_path), objects=(trained_on, 'wide-train')), 256)

@@ -19,6 +19,10 @@ flight then still finish). ``--new-seeds 1`` gives each pair its own next unused
 seed for all, so pairs whose seeds ran ahead and pairs that lag both move on::
 
     synthesize_grasps --objects train --new-seeds 1 --fill-to 100 --min-yield 0.02 --workers 2
+
+``--scheduler dask`` runs the shards on a local Dask cluster of ``--workers`` processes, and
+``--scheduler tcp://host:8786`` on a running Dask cluster (``cluster.py``); the workers return the shards
+and this process writes them, so the same shard files come out wherever they ran.
 """
 import argparse
 from dataclasses import replace
@@ -31,20 +35,14 @@ import sys
 import time
 
 from dexgrasp_hands.hand_specs import GRASP_MODES, HAND_NAMES, hand_spec
-from dexgrasp_hands.objects import multidex_split
+from dexgrasp_hands.objects import named_objects
 
+from .cluster import add_scheduler_argument, in_process_validator, LOCAL_PROCESSES, run_on_dask, \
+    scheduler_address, SchedulerUnreachable
 from .config import HAND_POINT_SUBSETS, SynthesisConfig
 from .dataset import check_current, DEFAULT_ROOT, pair_counts, PairCount, rebuild_index, shard_done, \
     shard_kept_alone, shard_stem, STARVED_AFTER_TRIED, unused_seeds, write_shard
 from .optimizer import cpp_compiler
-
-
-def _objects(names: list) -> list:
-    split = multidex_split()
-    chosen = []
-    for name in names:
-        chosen += split['train'] + split['test'] if name == 'all' else split.get(name, [name])
-    return list(dict.fromkeys(chosen))
 
 
 def _hands(names: list | None, mode: str) -> list:
@@ -59,35 +57,39 @@ def _hands(names: list | None, mode: str) -> list:
     return hands
 
 
-_IN_PROCESS_VALIDATOR = None
 INDEX_REFRESH_S = 60.0      # how often a run rebuilds index.json while shards come in (_IndexRefresh)
 
 
-def _worker_validator():
-    """Return a validator simulating in this process (a daemonic pool worker cannot have children)."""
-    global _IN_PROCESS_VALIDATOR
-    if _IN_PROCESS_VALIDATOR is None:
-        from .validation import find_validator
-        validate_grasp_set = find_validator()
-        if validate_grasp_set is not None:
-            from dexgrasp_physics import PhysicsValidator
-            validate_grasp_set = partial(validate_grasp_set, validator=PhysicsValidator(workers=1))
-        _IN_PROCESS_VALIDATOR = validate_grasp_set
-    return _IN_PROCESS_VALIDATOR
-
-
-def _run_job(job, in_pool: bool = False):
+def _synthesize(job, validator):
     os.environ.setdefault('OMP_NUM_THREADS', '1')
     from .synthesis import synthesize_shard
-    hand, object_name, seed, config, out, gallery, compiled = job
-    validator = _worker_validator() if in_pool else None
-    grasps, metadata = synthesize_shard(hand, object_name, seed, config, validator, compiled)
+    hand, object_name, seed, config, _, _, compiled = job
+    return synthesize_shard(hand, object_name, seed, config, validator, compiled)
+
+
+def _store_shard(out, gallery: bool, grasps, metadata: dict) -> dict:
+    """Write the shard (and its gallery PNG); return its metadata."""
     write_shard(out, grasps, metadata)
     if gallery:
         from .gallery import render_gallery
-        stem = shard_stem(hand, object_name, seed, config.grasp_mode)
+        stem = shard_stem(metadata['hand'], metadata['object'], metadata['seed'], metadata['grasp_mode'])
         render_gallery(grasps, Path(out) / 'gallery' / f'{stem}.png')
     return metadata
+
+
+def _run_job(job, in_pool: bool = False):
+    grasps, metadata = _synthesize(job, in_process_validator() if in_pool else None)
+    return _store_shard(job[4], job[5], grasps, metadata)
+
+
+def _synthesize_on_dask_worker(job):
+    """Return the shard (GraspSet, metadata) unwritten: the client writes it, wherever the worker runs."""
+    return _synthesize(job, in_process_validator())
+
+
+def _job_name(job) -> str:
+    hand, object_name, seed, config = job[:4]
+    return shard_stem(hand, object_name, seed, config.grasp_mode)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--mode', choices=GRASP_MODES, default='flexion',
                         help='grasp mode: which joints close the grasp (default flexion; HandSpec)')
     parser.add_argument('--objects', nargs='+', default=['train'],
-                        help="object names, or 'train', 'test', 'all' (MultiDex split); default train")
+                        help="object names, or 'train', 'test', 'all' (MultiDex split), 'wide-train' (issue "
+                             "30's wider training set, dexgrasp_hands.objects.wide_split); default train")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
     seeds.add_argument('--new-seeds', type=int, metavar='K',
@@ -118,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='start only where the open fingers straddle the object at this depth past the '
                              'hull (SynthesisConfig; default 0: off)')
     parser.add_argument('--workers', type=int, default=1, help='worker processes (one torch thread each)')
+    add_scheduler_argument(parser, LOCAL_PROCESSES, '--workers processes of this machine')
     parser.add_argument('--out', type=Path, default=DEFAULT_ROOT, help=f'dataset root ({DEFAULT_ROOT})')
     parser.add_argument('--gallery', action='store_true', help='write a PNG per shard under <out>/gallery')
     parser.add_argument('--compile', action='store_true',
@@ -162,7 +166,7 @@ def main(argv=None) -> int:
         parser.error(str(error))
     config = replace(config, anneal=replace(config.anneal, annealing_period=args.annealing_period))
     counts = pair_counts(args.out) if args.fill_to is not None or args.min_yield is not None else {}
-    pairs = _pairs_to_fill(_objects(args.objects), hands, args, config.tag(), counts)
+    pairs = _pairs_to_fill(named_objects(args.objects), hands, args, config.tag(), counts)
     # Object-major order: an interrupted run leaves every hand covered on the objects it reached.
     jobs = [(hand, obj, seed, config, args.out, args.gallery, args.compile) for obj, hand in pairs
             for seed in _seeds_of(args, hand, obj)]
@@ -181,7 +185,11 @@ def main(argv=None) -> int:
                 return True
             return False
 
-        _run_jobs(jobs, args.workers, finished, full)
+        try:
+            _run_jobs_where_asked(jobs, args, finished, full)
+        except SchedulerUnreachable as error:
+            print(error, file=sys.stderr)
+            return 2
     rebuild_index(args.out)
     if tally.left_out:
         print(f'left out {tally.left_out} shards of pairs that reached {args.fill_to} kept grasps during '
@@ -195,6 +203,16 @@ def _seeds_of(args, hand: str, object_name: str) -> list:
     if args.new_seeds is not None:
         return unused_seeds(args.out, hand, object_name, args.new_seeds, args.mode)
     return [seed for seed in args.seeds if not shard_done(args.out, hand, object_name, seed, args.mode)]
+
+
+def _run_jobs_where_asked(jobs: list, args, finished, skip) -> None:
+    """Run the jobs on this machine's processes, or on Dask, where the client writes each shard."""
+    if args.scheduler == LOCAL_PROCESSES:
+        _run_jobs(jobs, args.workers, finished, skip)
+        return
+    run_on_dask(jobs, _synthesize_on_dask_worker,
+                lambda shard: finished(_store_shard(args.out, args.gallery, *shard)), skip,
+                scheduler_address(args.scheduler), args.workers, describe=_job_name)
 
 
 def _run_jobs(jobs: list, workers: int, finished, skip, run=_run_job) -> None:

@@ -19,7 +19,8 @@ from dexgrasp_dataset.dataset import DATASET_VERSION, INDEX_NAME, load_dataset, 
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, HAND_NAMES
-from dexgrasp_hands.objects import load_object, multidex_split, sample_object_cloud
+from dexgrasp_hands.objects import evaluation_only, load_object, multidex_split, named_objects, \
+    sample_object_cloud
 
 from .config import ANY, HOLD, KEEP_AWAY, TrainConfig
 from .hand_cloud import hand_model
@@ -161,7 +162,11 @@ def load_training_data(config: TrainConfig, n_object_points: int) -> TrainingDat
     """Load the dataset the way ``config`` says, with a record of what was loaded."""
     root = Path(config.data_root)
     hands = {hand_spec(h).name for h in config.hands} or None
-    objects = set(config.objects) or set(multidex_split()['train'])
+    objects = set(named_objects(list(config.objects))) or set(multidex_split()['train'])
+    reserved = evaluation_only(sorted(objects))
+    if reserved:    # the test split and the wide held-out set keep their meaning only if no model saw them
+        raise ValueError(f'training objects {reserved} are kept for evaluation (MultiDex test or '
+                         'dexgrasp_hands.objects.WIDE_HELD_OUT); leave them out')
     index_bytes = (root / INDEX_NAME).read_bytes()
     info = {'data_root': str(root.resolve()), 'dataset_version': DATASET_VERSION,
             'index_sha256': hashlib.sha256(index_bytes).hexdigest(),

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from dexgrasp_hands.hand_specs import HAND_NAMES, hand_spec
-from dexgrasp_hands.objects import multidex_split
+from dexgrasp_hands.objects import multidex_split, named_objects
 
 PAPER_FULLSET = {'success_pct': 44.73, 'diversity_rad': 0.214, 'collision_mm': 15.41}
 # The hands the paper's means are over (its Robotiq-3F model collided with itself in Isaac Gym).
@@ -71,6 +71,8 @@ class EvaluationReport:
     per_hand: dict
     mean: HandMetrics
     settings: dict = field(default_factory=dict)
+    # {hand: {object: [valid, clean, samples]}}: issue 30 asks that no (hand, object) pair be at 0
+    per_pair: dict = field(default_factory=dict)
 
 
 def clean_successes(valid: np.ndarray, penetration_m: np.ndarray,
@@ -154,17 +156,89 @@ def evaluate(sample, judge, hands=HAND_NAMES, objects=None, n_per_object: int = 
     ``sample(hand, object_name, n, seed) -> GraspSet`` in the object frame; ``judge(grasps, object_name)
     -> GraspSet`` with extras ``valid`` and ``penetration_m``.
     """
-    objects = objects or multidex_split()['test']
     results = []
-    for h, hand in enumerate(hands):
-        for o, object_name in enumerate(objects):
-            grasps = sample(hand_spec(hand).name, object_name, n_per_object, seed + 1000 * h + o)
-            judged = judge(grasps, object_name)
-            results.append(ObjectResult(hand, object_name, np.asarray(judged.extras['valid'], dtype=bool),
-                                        np.asarray(judged.theta), np.asarray(judged.extras['penetration_m'])))
-            if progress:
-                progress(hand, object_name, results[-1])
+    for hand, object_name, pair_seed in pair_seeds(hands, objects or multidex_split()['test'], seed):
+        results.append(evaluate_pair(sample, judge, hand, object_name, n_per_object, pair_seed))
+        if progress:
+            progress(hand, object_name, results[-1])
     return results
+
+
+def pair_seeds(hands, objects, seed: int) -> list:
+    """(hand, object, seed) per pair, hand-major: each pair's seed is fixed, wherever and whenever it runs."""
+    return [(hand, object_name, seed + 1000 * h + o) for h, hand in enumerate(hands)
+            for o, object_name in enumerate(objects)]
+
+
+def evaluate_pair(sample, judge, hand: str, object_name: str, n_per_object: int, seed: int) -> ObjectResult:
+    """Sample and judge one (hand, object) pair (``evaluate``)."""
+    grasps = sample(hand_spec(hand).name, object_name, n_per_object, seed)
+    judged = judge(grasps, object_name)
+    return ObjectResult(hand, object_name, np.asarray(judged.extras['valid'], dtype=bool),
+                        np.asarray(judged.theta), np.asarray(judged.extras['penetration_m']))
+
+
+@dataclass(frozen=True)
+class SamplerSetup:
+    """What builds the sampling function (``_sample_function``); Dask workers get it and build their own."""
+
+    checkpoints: tuple | None        # absolute paths, or None for the shipped checkpoint
+    kind: str
+    steps: int
+    points_per_object: int
+    guidance: object = None
+
+
+def evaluate_on_dask(setup: SamplerSetup, hands, objects=None, n_per_object: int = 64, seed: int = 0,
+                     progress=None, address: str | None = None, workers: int = 2) -> tuple:
+    """``evaluate`` with the pairs as Dask jobs (``dexgrasp_dataset.cluster``); return (results, timings).
+
+    The results come in ``evaluate``'s order whatever order the pairs finish in, and are those of a serial
+    run with one torch thread (the workers sample with one); the timings are each pair's sampling seconds.
+    ``progress`` is called as pairs finish.
+    """
+    from dexgrasp_dataset.cluster import run_on_dask
+    pairs = pair_seeds(hands, objects or multidex_split()['test'], seed)
+    jobs = [(index, setup, hand, object_name, n_per_object, pair_seed)
+            for index, (hand, object_name, pair_seed) in enumerate(pairs)]
+    finished = {}
+
+    def keep(outcome):
+        index, result, sampling_s = outcome
+        finished[index] = result, sampling_s
+        if progress:
+            progress(result.hand, result.object_name, result)
+    run_on_dask(jobs, _evaluate_pair_on_dask_worker, keep, None, address, workers,
+                describe=lambda job: f'{job[2]}/{job[3]} (seed {job[5]})')
+    return [finished[i][0] for i in range(len(jobs))], [finished[i][1] for i in range(len(jobs))]
+
+
+_WORKER_EVALUATION = None   # (SamplerSetup, sample, judge, timings) of this Dask worker process
+
+
+def _evaluate_pair_on_dask_worker(job) -> tuple:
+    """Sample and judge one pair in a Dask worker; return (its index, ObjectResult, sampling seconds)."""
+    index, setup, hand, object_name, n_per_object, seed = job
+    sample, judge, timings = _worker_evaluation(setup)
+    result = evaluate_pair(sample, judge, hand, object_name, n_per_object, seed)
+    return index, result, timings.pop()
+
+
+def _worker_evaluation(setup: SamplerSetup) -> tuple:
+    """Return this worker's (sample, judge, timings), built once per process and setup (loading is slow)."""
+    global _WORKER_EVALUATION
+    if _WORKER_EVALUATION is None or _WORKER_EVALUATION[0] != setup:
+        import torch
+        from dexgrasp_dataset.cluster import in_process_validator
+        # One thread, whatever the worker's environment: torch's thread count moves the sampled joint
+        # angles by up to 2e-5 rad, so only one-thread runs give the same numbers everywhere.
+        torch.set_num_threads(1)
+        timings = []
+        sample = _sample_function(_samplers_by_hand(setup.checkpoints), setup.kind, setup.steps,
+                                  setup.points_per_object, setup.guidance, timings)
+        # The worker is a daemonic process: the validator simulates in it, not in processes of its own.
+        _WORKER_EVALUATION = (setup, sample, in_process_validator(), timings)
+    return _WORKER_EVALUATION[1:]
 
 
 def report(model: str, results: list, settings: dict, bootstrap: int = 1000) -> EvaluationReport:
@@ -172,7 +246,30 @@ def report(model: str, results: list, settings: dict, bootstrap: int = 1000) -> 
     per_hand = {}
     for hand in dict.fromkeys(r.hand for r in results):
         per_hand[hand] = hand_metrics([r for r in results if r.hand == hand], bootstrap)
-    return EvaluationReport(model, per_hand, mean_metrics(per_hand), settings)
+    per_pair = {}
+    for r in results:
+        clean = int(clean_successes(r.valid, r.penetration_m).sum())
+        per_pair.setdefault(r.hand, {})[r.object_name] = [int(r.valid.sum()), clean, len(r.valid)]
+    return EvaluationReport(model, per_hand, mean_metrics(per_hand), settings, per_pair)
+
+
+def pairs_table(evaluation: EvaluationReport) -> str:
+    """Markdown: success % per (object, hand), clean success in brackets; pairs at 0 in bold."""
+    hands = list(evaluation.per_pair)
+    objects = list(dict.fromkeys(o for pairs in evaluation.per_pair.values() for o in pairs))
+    rows = ['| object | ' + ' | '.join(hand_spec(h).display_name for h in hands) + ' |',
+            '|---' * (1 + len(hands)) + '|']
+    for name in objects:
+        cells = []
+        for hand in hands:
+            valid, clean, samples = evaluation.per_pair[hand].get(name, (0, 0, 0))
+            cell = f'{100 * valid / max(samples, 1):.0f} ({100 * clean / max(samples, 1):.0f})'
+            cells.append(f'**{cell}**' if samples and valid == 0 else cell)
+        rows.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+    zero = sum(1 for pairs in evaluation.per_pair.values() for valid, _, n in pairs.values() if n and not valid)
+    rows.append(f'\n{zero} of {sum(len(p) for p in evaluation.per_pair.values())} (hand, object) pairs at 0 '
+                '% success. Cells: success % (clean success %).')
+    return '\n'.join(rows)
 
 
 def _cells(metrics: HandMetrics) -> list:
@@ -240,6 +337,10 @@ def save(reports: list, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'results.json').write_text(json.dumps([asdict(r) for r in reports], indent=2))
     (out_dir / 'table.md').write_text(markdown_table(reports) + '\n')
+    with_pairs = [r for r in reports if r.per_pair]
+    if with_pairs:
+        (out_dir / 'pairs.md').write_text('\n\n'.join(f'**{r.model}**\n\n{pairs_table(r)}'
+                                                      for r in with_pairs) + '\n')
     bar_plot(reports, out_dir / 'metrics.png')
 
 
@@ -277,6 +378,7 @@ def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: in
 def main(argv=None) -> int:
     """Evaluate one checkpoint (or one per hand, for the baseline) and write JSON, Markdown and PNG."""
     import argparse
+    import sys
     import time
     from tqdm import tqdm
     from dexgrasp_physics import validate_grasp_set
@@ -285,13 +387,19 @@ def main(argv=None) -> int:
                         help='default: the shipped checkpoint; several: one per hand (the baseline)')
     parser.add_argument('--name', default=None, help='row name in the table (default: checkpoint file)')
     parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES))
-    parser.add_argument('--objects', nargs='+', default=None, help='default: the 10 MultiDex test objects')
+    parser.add_argument('--objects', nargs='+', default=None,
+                        help="object names or sets ('test', 'wide-holdout': issue 30's held-out household "
+                             "shapes, dexgrasp_hands.objects.WIDE_HELD_OUT); default: the 10 MultiDex test "
+                             'objects')
     parser.add_argument('--n', type=int, default=64, help='grasps per (hand, object)')
     parser.add_argument('--sampler', default='ddim', choices=('ddim', 'ddpm'))
     parser.add_argument('--steps', type=int, default=10, help='DDIM steps')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--bootstrap', type=int, default=1000)
     parser.add_argument('--out', type=Path, default=Path('out/evaluation'))
+    from dexgrasp_dataset.cluster import add_scheduler_argument, scheduler_address, SchedulerUnreachable
+    add_scheduler_argument(parser, 'serial', 'one pair after another in this process')
+    parser.add_argument('--workers', type=int, default=2, help='Dask worker processes for --scheduler dask')
     from .guidance import add_guidance_arguments, guidance_from_arguments, GuidanceConfigError, UNGUIDED
     add_guidance_arguments(parser, UNGUIDED)    # unguided unless asked: the paper's rows keep their meaning
     args = parser.parse_args(argv)
@@ -305,14 +413,24 @@ def main(argv=None) -> int:
     timings = []
     sample = _sample_function(by_hand, args.sampler, args.steps, 2048, guidance, timings)
     hands = [hand_spec(h).name for h in args.hands if hand_spec(h).name in by_hand]
-    objects = args.objects or multidex_split()['test']
+    objects = named_objects(args.objects or ['test'])
     bar = tqdm(total=len(hands) * len(objects), unit='pair')
 
     def progress(hand, object_name, result):
         bar.set_postfix_str(f'{hand}/{object_name}: {int(result.valid.sum())}/{len(result.valid)} valid')
         bar.update(1)
     started = time.perf_counter()
-    results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
+    if args.scheduler == 'serial':
+        results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
+    else:
+        checkpoints = tuple(str(Path(c).resolve()) for c in args.checkpoint) if args.checkpoint else None
+        setup = SamplerSetup(checkpoints, args.sampler, args.steps, 2048, guidance)
+        try:
+            results, timings = evaluate_on_dask(setup, hands, objects, args.n, args.seed, progress,
+                                                scheduler_address(args.scheduler), args.workers)
+        except SchedulerUnreachable as error:
+            print(error, file=sys.stderr)
+            return 2
     bar.close()
     used = {hand: by_hand[hand] for hand in hands}
     # ancestral DDPM runs every one of the checkpoint's T steps; --steps only sets DDIM's

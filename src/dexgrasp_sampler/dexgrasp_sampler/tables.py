@@ -29,7 +29,8 @@ def report_from_dict(values: dict) -> EvaluationReport:
     """Rebuild an EvaluationReport from its JSON form (``dataclasses.asdict``)."""
     per_hand = {hand: _hand_metrics(m) for hand, m in values['per_hand'].items()}
     mean = _hand_metrics(values['mean'])
-    return EvaluationReport(values['model'], per_hand, mean, values.get('settings', {}))
+    return EvaluationReport(values['model'], per_hand, mean, values.get('settings', {}),
+                            values.get('per_pair', {}))       # none in reports made before it
 
 
 def load_rows(specs: list) -> list:

@@ -297,7 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--ablation', default='fullset', choices=ABLATIONS)
     parser.add_argument('--data-root', default=TrainConfig.data_root)
     parser.add_argument('--hands', nargs='*', default=[], help='hands to train on (default: all in the data)')
-    parser.add_argument('--objects', nargs='*', default=[], help='objects (default: MultiDex training split)')
+    parser.add_argument('--objects', nargs='*', default=[],
+                        help="objects or sets: 'train' (MultiDex), 'wide-train' (issue 30's wider set); "
+                             'default: the MultiDex training split; evaluation objects are refused')
     parser.add_argument('--include-unvalidated', action='store_true', help='development only')
     parser.add_argument('--raw-unfiltered', action='store_true', help='development only: every grasp')
     parser.add_argument('--iterations', type=int, default=TrainConfig.n_iterations)
