@@ -1,7 +1,11 @@
 """Regenerate the shipped example inputs: the procedural mug cloud, one camera view of it, the example bag.
 
 Run in the workspace environment (source scripts/env.sh):  python scripts/make_example_inputs.py
+``--meshes-only`` adds the true mesh (``mesh_vertices``, ``mesh_faces``, in the points' frame) to the
+existing example files and changes nothing else (the full cloud's FPS starts at a random point, so a
+full regeneration gives other points).
 """
+import sys
 from pathlib import Path
 import shutil
 
@@ -33,7 +37,37 @@ def main():
     shutil.rmtree(bag, ignore_errors=True)
     write_bag(bag, example_records(cloud))
     write_single_view()
+    add_true_meshes()
     print(f'wrote {EXAMPLES / "mug.npz"}, {EXAMPLES / "mug_single_view.npz"} and {bag}')
+
+
+def _centred_mesh() -> tuple:
+    """Return the shipped mug's mesh in mug.npz's frame, its dense points, labels, the centre taken off."""
+    parts, points, labels = procedural_parts('mug', SEED)     # procedural_object('mug', SEED), mesh kept
+    # mug.npz is centred on its FPS points' bounding box, and FPS starts at a random point: the dense
+    # surface's bounding box is the same centre within a fraction of a millimetre, and always the same.
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
+    mesh = trimesh.util.concatenate([part for part, _ in parts])
+    mesh.apply_translation(-centre)
+    return mesh, points, labels, centre
+
+
+def add_true_meshes() -> None:
+    """Add the true mesh to mug.npz (its frame) and mug_single_view.npz (the camera's optical frame).
+
+    run_graph then checks the planned grasp on it (issue 26: does a grasp planned from a camera cloud
+    hold on the real object).
+    """
+    mesh = _centred_mesh()[0]
+    for name in ('mug.npz', 'mug_single_view.npz'):
+        path = EXAMPLES / name
+        example = dict(np.load(path))
+        in_frame = mesh.copy()
+        if 'camera_pose' in example:                    # object frame -> camera frame
+            in_frame.apply_transform(np.linalg.inv(example['camera_pose']))
+        example['mesh_vertices'] = in_frame.vertices.astype(np.float32)
+        example['mesh_faces'] = in_frame.faces.astype(np.int32)
+        np.savez_compressed(path, **example)
 
 
 def _shipped_index(points: np.ndarray) -> tuple:
@@ -50,12 +84,7 @@ def write_single_view(path: Path = EXAMPLES / 'mug_single_view.npz') -> None:
     expects), ``part_labels`` are the true parts (nearest dense surface point), ``camera_pose`` places the
     camera in the frame of ``mug.npz``.
     """
-    parts, points, labels = procedural_parts('mug', SEED)     # procedural_object('mug', SEED), mesh kept
-    # mug.npz is centred on its FPS points' bounding box, and FPS starts at a random point: the dense
-    # surface's bounding box is the same centre within a fraction of a millimetre, and always the same.
-    centre = (points.max(axis=0) + points.min(axis=0)) / 2
-    mesh = trimesh.util.concatenate([part for part, _ in parts])
-    mesh.apply_translation(-centre)
+    mesh, points, labels, centre = _centred_mesh()
     view = render_depth_view(mesh, look_at(orbit_eye(**CAMERA)), PinholeIntrinsics(), DepthNoise(), seed=0)
     seen = cKDTree(points - centre).query(view.points('object'))[1]
     np.savez_compressed(path, points=view.points('camera').astype(np.float32),
@@ -66,4 +95,4 @@ def write_single_view(path: Path = EXAMPLES / 'mug_single_view.npz') -> None:
 
 
 if __name__ == '__main__':
-    main()
+    add_true_meshes() if '--meshes-only' in sys.argv[1:] else main()

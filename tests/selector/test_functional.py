@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
+import trimesh
 
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import TaskSegmentation
@@ -185,6 +186,17 @@ def test_the_single_view_example_is_one_camera_view_of_the_shipped_mug_and_regen
     in_mug = shipped['points'] @ pose[:3, :3].T + pose[:3, 3]
     mug = np.load(example_cloud_path())['points']
     assert np.median(cKDTree(mug).query(in_mug)[0]) < 0.004
+
+
+def test_the_examples_carry_the_true_mesh_in_their_clouds_frame():
+    """run_graph checks a plan on the real object (issue 26): the mesh must lie under the cloud."""
+    from dexgrasp_selector.graph import example_cloud_path
+    for name, noise_m in (('mug.npz', 0.001), ('mug_single_view.npz', 0.003)):
+        example = np.load(example_cloud_path().parent / name)
+        mesh = trimesh.Trimesh(example['mesh_vertices'], example['mesh_faces'], process=False)
+        surface, _ = trimesh.sample.sample_surface(mesh, 100000, seed=0)
+        distance = cKDTree(surface).query(example['points'])[0]
+        assert np.median(distance) < noise_m, (name, np.median(distance))
 
 
 def test_the_benchmark_command_takes_the_samplers_guidance_and_a_run_to_compare_with():

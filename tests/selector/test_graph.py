@@ -1,4 +1,5 @@
 """The four nodes as separate processes over real DDS: plans, concurrency, a dying peer, bag replay."""
+import copy
 from pathlib import Path
 import re
 import threading
@@ -21,7 +22,7 @@ from visualization_msgs.msg import MarkerArray
 from dexgrasp_hands.cloud_msgs import xyz_to_cloud
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_selector import bags
-from dexgrasp_selector.graph import example_cloud_path, SERVICES, true_parts_note
+from dexgrasp_selector.graph import example_cloud_path, SERVICES, true_mesh_note, true_parts_note
 from ros_harness import NodeProcess, RosClient
 
 DOMAIN_ID = 72
@@ -97,6 +98,14 @@ def test_plan_returns_a_valid_stamped_grasp(graph, mug_points):
     quality = response.best_grasp.quality
     held, touched = map(int, re.search(r'(\d+) of (\d+) contact points on hold parts', note).groups())
     assert held <= touched <= quality.contact_points, (note, quality)
+    # ... and its check on the true mesh (issue 26): physics judged the cloud's model, this the real mug.
+    example = np.load(example_cloud_path())
+    mesh = example['mesh_vertices'], example['mesh_faces']
+    note = true_mesh_note(response, *mesh)
+    assert re.match(r'on the true mesh: (holds \(|FAILS \(.+; )penetration [\d.]+ mm\)$', note), note
+    away = copy.deepcopy(response)
+    away.best_grasp.pose.pose.position.x += 1.0          # a metre off the mug: nothing to hold
+    assert true_mesh_note(away, *mesh).startswith('on the true mesh: FAILS (')
 
 
 def test_two_concurrent_plans_are_both_answered_unmixed(graph, mug_points):

@@ -266,9 +266,10 @@ def pairs_table(evaluation: EvaluationReport) -> str:
             cell = f'{100 * valid / max(samples, 1):.0f} ({100 * clean / max(samples, 1):.0f})'
             cells.append(f'**{cell}**' if samples and valid == 0 else cell)
         rows.append(f'| {name} | ' + ' | '.join(cells) + ' |')
-    zero = sum(1 for pairs in evaluation.per_pair.values() for valid, _, n in pairs.values() if n and not valid)
-    rows.append(f'\n{zero} of {sum(len(p) for p in evaluation.per_pair.values())} (hand, object) pairs at 0 '
-                '% success. Cells: success % (clean success %).')
+    counts = [count for pairs in evaluation.per_pair.values() for count in pairs.values()]
+    zero = sum(1 for valid, _, samples in counts if samples and not valid)
+    rows.append(f'\n{zero} of {len(counts)} (hand, object) pairs at 0 % success. Cells: success % '
+                '(clean success %).')
     return '\n'.join(rows)
 
 

@@ -217,6 +217,31 @@ def true_parts_note(response, cloud_points: np.ndarray, part_labels: np.ndarray,
             f'parts ({parts or "none"}), {int(touched)} true free points within the margin')
 
 
+def true_mesh_note(response, mesh_vertices: np.ndarray, mesh_faces: np.ndarray) -> str:
+    """Say whether the chosen grasp also holds on the true mesh (an example's ``mesh_vertices``/``faces``).
+
+    Physics judged the grasp on the collision model of the cloud (issue 26); this judges the returned
+    grasp again with the same protocol on the real object, in the cloud's frame: the refinement closes the
+    fingers on the true surface, then the six pulls.
+    """
+    import trimesh
+    from dexgrasp_hands.grasp_msgs import msg_to_grasp_set
+    from dexgrasp_msgs.msg import GraspArray
+    from dexgrasp_physics.validator import PhysicsValidator
+    validator = PhysicsValidator(workers=1)
+    try:
+        model = validator.hand_model(response.best_grasp.hand_name)
+        grasps = msg_to_grasp_set(GraspArray(grasps=[response.best_grasp]), model.joint_names)
+        target = validator.prepare_object(mesh=trimesh.Trimesh(mesh_vertices, mesh_faces, process=False))
+        judged, _ = validator.validate(grasps, target)
+    finally:
+        validator.close()
+    depth_mm = 1000 * float(judged.extras['penetration_m'][0])
+    if judged.extras['valid'][0]:
+        return f'on the true mesh: holds (penetration {depth_mm:.1f} mm)'
+    return f'on the true mesh: FAILS ({judged.extras["failure_reason"][0]}; penetration {depth_mm:.1f} mm)'
+
+
 def render_plan(response, cloud_points: np.ndarray, path: Path) -> None:
     """PNG: the task's hold (green) and free (red) regions beside the chosen grasp on them.
 
@@ -268,7 +293,10 @@ def parse_args(argv=None):
     parser.add_argument('--candidates', type=int, default=256,
                         help='grasps to sample (best-first validates a few of them)')
     parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--cloud', type=Path, help='an .npz with "points" (N, 3); default: the shipped mug')
+    parser.add_argument('--cloud', type=Path,
+                        help='an .npz with "points" (N, 3), optionally "part_labels" (N,) and the true mesh '
+                             '("mesh_vertices", "mesh_faces", same frame) to check the plan on; default: '
+                             'the shipped mug')
     parser.add_argument('--frame', default='object', help='frame_id of the cloud')
     parser.add_argument('--single-view', action='store_true',
                         help='the cloud is one depth view in its frame, the camera at its origin (physics, '
@@ -309,6 +337,8 @@ def main(argv=None) -> int:
         if response.success and 'part_labels' in example and response.affordance_map.task:
             print(true_parts_note(response, cloud_points, example['part_labels'],
                                   viewpoint_of(args.single_view)))
+        if response.success and 'mesh_vertices' in example:
+            print(true_mesh_note(response, example['mesh_vertices'], example['mesh_faces']), flush=True)
         if response.success:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             render_plan(response, cloud_points, args.out)
