@@ -209,6 +209,11 @@ def test_the_benchmark_command_takes_the_samplers_guidance_and_a_run_to_compare_
     assert str(guided.against) == 'out/before'
     with pytest.raises(SystemExit):
         parse_args(['--guidance', 'refine', '--guidance-scale', '-1'])
+    # The refined-grasp check is on by default, as in the planner; the flag brings back the runs before it.
+    from dexgrasp_selector.planner import PlanSettings
+    assert plain.recheck_refined == PlanSettings.recheck_refined and plain.recheck_look_past == 0
+    before = parse_args(['--no-recheck-refined', '--recheck-look-past', '8'])
+    assert not before.recheck_refined and before.recheck_look_past == 8
 
 
 def test_hold_sampling_samples_a_share_of_a_tasks_candidates_on_its_small_hold_part(mug):

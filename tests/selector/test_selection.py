@@ -288,6 +288,47 @@ def test_best_first_goes_on_until_k_are_valid_and_respects_the_cap():
     assert len(best_first(range(10), validate, batch=3, k=5, max_validated=4)) == 4 and calls[-1] == [3]
 
 
+def test_after_physics_a_grasp_keeps_the_task_only_with_most_facing_contact_on_hold_parts(sphere_cloud):
+    from dexgrasp_selector.selection import keeps_task_when_refined
+    hold, free, _, _, _ = _task_fixture(sphere_cloud)
+    on_hold = _patch_hand(np.array([-0.05, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), n=80, radius_m=0.01)
+    on_free = _patch_hand(np.array([0.0, 0.0, 0.05]), np.array([0.0, 0.0, 1.0]), n=80, radius_m=0.01)
+    off_hold = _patch_hand(np.array([0.05, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), radius_m=0.01)
+    mostly_off = np.concatenate([on_hold[:16], off_hold])       # one finger on the handle, the palm elsewhere
+    hands = np.stack([on_hold, mostly_off, on_free])
+    skin = np.stack([np.tile([1.0, 0.0, 0.0], (80, 1)),          # outward hand normals, facing the surface
+                     np.concatenate([np.tile([1.0, 0.0, 0.0], (16, 1)), np.tile([-1.0, 0.0, 0.0], (64, 1))]),
+                     np.tile([0.0, 0.0, -1.0], (80, 1))])
+    args = (sphere_cloud.points, sphere_cloud.normals, hold, free, 0.5)
+    loose = select_task_grasp(*args, hands)
+    assert loose.holds[1] and loose.free_touched[1] == 0  # the ranking's rule: one point held is enough
+    assert keeps_task_when_refined(*args, hands, skin).tolist() == [True, False, False]
+    # The same hand on the handle with its skin turned away (pressed through a wall) touches nothing there.
+    assert not keeps_task_when_refined(*args, hands[:1], -skin[:1])[0]
+
+
+def test_best_first_with_the_recheck_counts_only_grasps_that_keep_the_task_and_looks_so_far_past():
+    from dexgrasp_selector.planner import best_first
+    valid, keeping = {2, 4, 9}, {9}
+    calls = []
+
+    def validate(batch):
+        calls.append(list(batch))
+        return [_Verdict(i, i in valid) for i in batch]
+
+    def keeps_task(grasps):
+        return np.array([g.index in keeping for g in grasps])
+    checked = best_first(range(12), validate, batch=3, k=1, max_validated=64, keeps_task=keeps_task,
+                         look_past=7)
+    assert calls == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9, 10, 11]] and len(checked) == 12
+    calls.clear()           # the first valid grasp (2) is in the first batch: look 3 past it, then stop
+    best_first(range(12), validate, batch=3, k=1, max_validated=64, keeps_task=keeps_task, look_past=3)
+    assert calls == [[0, 1, 2], [3, 4, 5]]
+    calls.clear()
+    best_first(range(12), validate, batch=3, k=1, max_validated=64, keeps_task=keeps_task, look_past=0)
+    assert calls == [[0, 1, 2]]
+
+
 def test_on_a_single_view_the_unseen_side_of_a_free_part_is_kept_free(sphere_cloud):
     camera = np.array([0.0, 0.5, 0.0])
     seen = sphere_cloud.points[:, 1] > 0.002                     # the camera on +y sees the near half

@@ -79,7 +79,7 @@ def scene():
     return points, header, sampled, affordance_map
 
 
-def _plan(scene, validation: str, valid_ids, k: int = 1):
+def _plan(scene, validation: str, valid_ids, k: int = 1, recheck: bool = False, look_past: int = 0):
     points, header, sampled, affordance_map = scene
 
     def validate(request):
@@ -97,7 +97,8 @@ def _plan(scene, validation: str, valid_ids, k: int = 1):
                                lambda request: SegmentAffordance.Response(success=True, map=affordance_map)),
         'validate': _FakeClient('/validate_grasps', ValidateGrasps.Response, validate),
     }
-    settings = PlanSettings(validation=validation, validate_batch=BATCH, best_first_k=k)
+    settings = PlanSettings(validation=validation, validate_batch=BATCH, best_first_k=k,
+                            recheck_refined=recheck, recheck_look_past=look_past)
     planner = Planner(clients, settings, _Logger())
     result = planner.plan('plan-1', xyz_to_cloud(points, header), None, 'hold it', HAND, CANDIDATES, 0)
     validated = [grasp.id for request in clients['validate'].requests for grasp in request.grasps.grasps]
@@ -131,6 +132,30 @@ def test_best_first_goes_past_an_invalid_top_to_the_best_valid_one(scene):
     everything, _ = _plan(scene, 'all', valid)
     assert validated == ranked[:2 * BATCH]
     assert best_first.best.id == everything.best.id == ranked[BATCH + 1]
+
+
+def test_the_refined_check_puts_grasps_that_keep_the_task_first_and_can_look_further(scene):
+    """recheck_refined: valid grasps whose (refined) hand holds mostly the hold part go first."""
+    points, header, sampled, affordance_map = scene
+    every_id = {grasp.id for grasp in sampled.grasps}
+    ranked = _ranking(scene)
+    planner = Planner({}, PlanSettings(), _Logger())
+    by_id = {grasp.id: grasp for grasp in sampled.grasps}
+    keeps = planner._keeps_task(HAND, points, [by_id[i] for i in ranked], header, affordance_map)
+    assert 0 < keeps.sum() < len(ranked), keeps            # the fixture has grasps of both kinds
+    result, validated = _plan(scene, 'all', every_id, recheck=True)
+    assert keeps[ranked.index(result.best.id)]
+    assert 'still hold mostly the hold parts' in result.message
+    # One valid grasp in the first batch that does not keep the task, one further on that does: best-first
+    # stops at the first batch by default, and finds the second when it may look past it.
+    loose = next(i for i in range(BATCH) if not keeps[i])
+    keeping = next(i for i in range(BATCH, len(ranked)) if keeps[i])
+    valid = {ranked[loose], ranked[keeping]}
+    first, stopped = _plan(scene, 'best_first', valid, recheck=True)
+    assert stopped == ranked[:BATCH] and first.best.id == ranked[loose]
+    assert 'none: the best compromise' in first.message
+    further, looked = _plan(scene, 'best_first', valid, recheck=True, look_past=CANDIDATES)
+    assert further.best.id == ranked[keeping] and looked == ranked[:(keeping // BATCH + 1) * BATCH]
 
 
 def test_a_plan_estimates_the_normals_of_its_cloud_once(scene, monkeypatch):

@@ -50,6 +50,7 @@ from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
 from .selection import contact_regions, FACING_COS, FREE_CHECKS, hold_part_mask, HOLD_PART_MAX_SHARE, \
+    keeps_task_when_refined, RECHECK_LOOK_PAST, RECHECK_REFINED, \
     HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
@@ -343,7 +344,8 @@ class FunctionalBenchmark:
                  max_validated: int = 64, ablation: Ablation = Ablation(), guidance=None,
                  hold_sampling: float = HOLD_SAMPLING_SHARE,
                  hold_part_max_share: float = HOLD_PART_MAX_SHARE, hold_sampler=None,
-                 hold_weight: float = 1.0, affordance_rotations: int = DEFAULT_ROTATIONS):
+                 hold_weight: float = 1.0, affordance_rotations: int = DEFAULT_ROTATIONS,
+                 recheck_refined: bool = RECHECK_REFINED, recheck_look_past: int = RECHECK_LOOK_PAST):
         """Load the sampler, the affordance network and the physics validator.
 
         ``affordance_rotations``: the segmentation averaged over that many rotations of the cloud
@@ -356,6 +358,10 @@ class FunctionalBenchmark:
         ``hold_part_max_share``: the largest share of the cloud a hold part may be to be sampled on.
         ``hold_sampler``: a hold-mask checkpoint; the part's grasps are then sampled on the whole cloud
         with the part as the hold region, guidance weight ``hold_weight`` (``GraspSampler.sample``).
+        ``recheck_refined`` (the planner's default): the task rule's best-first takes the first valid
+        candidate whose refined hand still keeps the task (``selection.keeps_task_when_refined``), looking
+        in the batch of the first valid one and at most ``recheck_look_past`` candidates past it; when none
+        does, the first valid one, as without it.
         """
         if not 0.0 <= hold_sampling < 1.0:
             raise ValueError(f'hold_sampling {hold_sampling}; expected a share in [0, 1)')
@@ -371,6 +377,7 @@ class FunctionalBenchmark:
         self.sampler = GraspSampler(device='cpu')
         self.hold_sampler = GraspSampler(hold_sampler, device='cpu') if hold_sampler else None
         self.hold_weight = hold_weight
+        self.recheck_refined, self.recheck_look_past = recheck_refined, recheck_look_past
         self.segmenter = AffordanceSegmenter(affordance_checkpoint, rotations=affordance_rotations)
         self.validator = PhysicsValidator(PhysicsParams(), workers=workers)
         self.tasks = load_task_table()
@@ -502,15 +509,28 @@ class FunctionalBenchmark:
         except SelectionError:
             return -1, 0, None
         order = selection.order[:self.max_validated]
+        recheck = self.recheck_refined and rule == 'task'
+        first_valid, stop_at = -1, len(order)
         for start in range(0, len(order), self.batch):
+            if start >= stop_at:
+                return first_valid, start, False
             chunk = order[start:start + self.batch]
             verdicts.ensure(chunk)
             for i in chunk:
-                if verdicts.valid[i]:
+                if not verdicts.valid[i]:
+                    continue
+                if not recheck:
                     feasible = None if selection.holds is None else \
                         bool(selection.holds[i] and selection.free_touched[i] == 0)
                     return int(i), start + len(chunk), feasible
-        return -1, len(order), None
+                if first_valid < 0:
+                    first_valid, stop_at = int(i), start + len(chunk) + self.recheck_look_past
+                refined = verdicts.hands_of([i])
+                if keeps_task_when_refined(cloud, normals, segmentation.hold, segmentation.free,
+                                           TASK_REGION_THRESHOLD, refined.points, refined.normals,
+                                           self.config, viewpoint)[0]:
+                    return int(i), start + len(chunk), True
+        return first_valid, len(order), (False if first_valid >= 0 else None)
 
 
 def case_key(obj_name: str, hand: str, view: str) -> str:

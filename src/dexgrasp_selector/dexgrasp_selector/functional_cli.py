@@ -25,7 +25,7 @@ from dexgrasp_sampler.guidance import add_guidance_arguments, guidance_from_argu
 from .functional import (Ablation, ABLATION_CHOICES, benchmark_objects, case_key, FunctionalBenchmark,
                          JUDGE_CONTACT_M, load_results, paired_comparison,
                          modes_in, per_task, random_rotation, same_judge, summarize, task_dependence, VIEWS)
-from .selection import HOLD_PART_MAX_SHARE, HOLD_SAMPLING_SHARE
+from .selection import HOLD_PART_MAX_SHARE, HOLD_SAMPLING_SHARE, RECHECK_LOOK_PAST
 
 
 def parse_args(argv=None):
@@ -70,6 +70,13 @@ def parse_args(argv=None):
     parser.add_argument('--hold-weight', type=float, default=1.0,
                         help='with --hold-sampler: classifier-free guidance weight towards the part '
                              '(1: none)')
+    parser.add_argument('--no-recheck-refined', dest='recheck_refined', action='store_false',
+                        help="task rule: take the first valid candidate, as before the planner checked the "
+                             'refined grasp (default: the first valid one whose refined hand still holds '
+                             'mostly the hold parts and keeps the free parts free, as the planner does)')
+    parser.add_argument('--recheck-look-past', type=int, default=RECHECK_LOOK_PAST, metavar='N',
+                        help='with the check: validate at most N candidates past the batch of the first '
+                             f'valid one, looking for one that keeps the task (default {RECHECK_LOOK_PAST})')
     add_guidance_arguments(parser, UNGUIDED)
     ablation = parser.add_argument_group('ablations', 'give the selector the truth instead of an estimate')
     ablation.add_argument('--normals', choices=ABLATION_CHOICES['normals'], default='estimated')
@@ -126,7 +133,9 @@ def main(argv=None) -> int:
                                 ablation=args.ablation, guidance=args.guidance_config,
                                 hold_sampling=args.hold_sampling,
                                 hold_part_max_share=args.hold_part_max_share, hold_sampler=args.hold_sampler,
-                                hold_weight=args.hold_weight, affordance_rotations=args.affordance_rotations)
+                                hold_weight=args.hold_weight, affordance_rotations=args.affordance_rotations,
+                                recheck_refined=args.recheck_refined,
+                                recheck_look_past=args.recheck_look_past)
     started = time.time()
     renders = []
     try:
@@ -226,7 +235,9 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{optional_flag("against", args.against)}{guidance_flags(args)}'
                f'{hold_sampling_flag(args.hold_sampling, args.hold_part_max_share)}'
                f'{optional_flag("hold-sampler", args.hold_sampler)}'
-               f'{optional_flag("hold-weight", args.hold_weight if args.hold_weight != 1.0 else None)}')
+               f'{optional_flag("hold-weight", args.hold_weight if args.hold_weight != 1.0 else None)}'
+               f'{"" if args.recheck_refined else " --no-recheck-refined"}'
+               f'{optional_flag("recheck-look-past", args.recheck_look_past)}')
     lines = ['# Functional benchmark', '', f'`{command}`', '',
              'Objects never trained on (held-out procedural objects, held-out rule-labelled ContactDB '
              'meshes and YCB scans), randomly rotated; the pipeline sees a full cloud or one camera view; '

@@ -23,8 +23,8 @@ from dexgrasp_hands.cloud_msgs import cloud_to_fields, cloud_to_xyz, CloudError,
 from dexgrasp_hands.grasp_msgs import GraspMessageError, msg_to_grasp_set
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, UnknownHand
-from .selection import hold_part_cloud, HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, \
-    SelectionConfig, SelectionError
+from .selection import hold_part_cloud, HOLD_SAMPLING_SHARE, keeps_task_when_refined, RECHECK_LOOK_PAST, \
+    RECHECK_REFINED, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 STAGES = ('sample', 'segment', 'validate', 'select')
 POLL_S = 0.1        # how often a waiting plan looks at the graph (server count, cancel)
@@ -61,6 +61,8 @@ class PlanSettings:
     best_first_k: int = 1                   # best-first: stop once this many are valid
     max_validated: int = 256                # best-first: give up after validating this many
     hold_sampling: float = HOLD_SAMPLING_SHARE   # best-first, task mode: share sampled on a small hold part
+    recheck_refined: bool = RECHECK_REFINED     # task mode: valid grasps that keep the task refined first
+    recheck_look_past: int = RECHECK_LOOK_PAST  # best-first, with it: validated past the first valid batch
     viewpoint: tuple | None = None          # a single view's camera in the cloud's frame (normals face it)
 
 
@@ -79,22 +81,32 @@ class PlanResult:
 VALIDATION_MODES = ('best_first', 'all')
 
 
-def best_first(order, validate, batch: int, k: int, max_validated: int, between=lambda: None) -> list:
+def best_first(order, validate, batch: int, k: int, max_validated: int, between=lambda: None,
+               keeps_task=None, look_past: int = 0) -> list:
     """Validate candidates in ``order`` (best first), ``batch`` at a time, until ``k`` are valid.
 
     ``validate(indices)`` returns their Grasp messages with verdicts; ``between()`` runs between batches
-    (a cancel check). Returns every grasp validated, in the order validated.
+    (a cancel check). With ``keeps_task(valid grasps) -> bools`` the search also goes on past the batch
+    where ``k`` were valid, by at most ``look_past`` candidates, until ``k`` of them keep the task (0: it
+    stops where it would without). Returns every grasp validated, in the order validated.
     """
-    checked, found = [], 0
+    checked, valid_count, keeping, stop_at = [], 0, 0, None
     order = list(order)[:max_validated]
     for start in range(0, len(order), batch):
+        if stop_at is not None and start >= stop_at:
+            break
         if start:
             between()
         verdicts = validate(order[start:start + batch])
         checked += verdicts
-        found += sum(1 for grasp in verdicts if grasp.quality.physics_valid)
-        if found >= k:
+        valid = [grasp for grasp in verdicts if grasp.quality.physics_valid]
+        valid_count += len(valid)
+        if keeps_task is not None and valid:
+            keeping += int(np.count_nonzero(keeps_task(valid)))
+        if (keeping if keeps_task is not None else valid_count) >= k:
             break
+        if stop_at is None and valid_count >= k:
+            stop_at = start + batch + look_past
     return checked
 
 
@@ -293,8 +305,13 @@ class Planner:
             return self._wait(self._call('validate', self._validate_request(cloud, mesh, grasps)),
                               self.settings.validate_timeout_s, cancelled).grasps.grasps
 
+        keeps_task = None
+        if self._rechecks():
+            keeps_task = lambda valid: self._keeps_task(  # noqa: E731
+                hand_name, points, valid, sampled.grasps.header, affordance_map)
         checked = best_first(order, validate, self.settings.validate_batch, self.settings.best_first_k,
-                             self.settings.max_validated, lambda: self._stop_if(cancelled))
+                             self.settings.max_validated, lambda: self._stop_if(cancelled), keeps_task,
+                             self.settings.recheck_look_past)
         return GraspArray(header=sampled.grasps.header, request_id=sampled.grasps.request_id, grasps=checked)
 
     def _validate_request(self, cloud, mesh, grasps: GraspArray) -> ValidateGrasps.Request:
@@ -302,8 +319,8 @@ class Planner:
         return ValidateGrasps.Request(cloud=cloud, mesh=mesh, grasps=grasps, call_id=uuid.uuid4().hex,
                                       timeout_s=float(self.settings.validate_timeout_s))
 
-    def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
-        """Run the selection rule (task or paper, from the settings) over posed grasp messages."""
+    def _posed(self, hand_name: str, grasps: list, header) -> tuple:
+        """(hand surface points, outward normals), (K, M, 3) each, of grasp messages."""
         model = self._hand_model(hand_name)
         try:
             grasp_set = msg_to_grasp_set(GraspArray(header=header, grasps=grasps), model.joint_names)
@@ -311,7 +328,24 @@ class Planner:
             raise PlanError('select', f'unreadable grasps: {error}') from error
         with torch.no_grad():
             hand = model.surface_cloud(model.config_from_grasp_set(grasp_set))
-        hand_points, hand_normals = hand.points.numpy(), hand.normals.numpy()   # contact where the hand faces
+        return hand.points.numpy(), hand.normals.numpy()
+
+    def _rechecks(self) -> bool:
+        return self.settings.recheck_refined and self.settings.selection.mode == 'task'
+
+    def _keeps_task(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
+        """(K,) bool: validated (refined) grasps that still keep the task (``keeps_task_when_refined``)."""
+        fields = _fields_on(points, affordance_map)
+        if 'hold' not in fields:
+            return np.zeros(len(grasps), dtype=bool)
+        hand_points, hand_normals = self._posed(hand_name, grasps, header)
+        return keeps_task_when_refined(points, self._normals(points), fields['hold'], fields.get('free'),
+                                       affordance_map.task_threshold, hand_points, hand_normals,
+                                       self.settings.selection, self.settings.viewpoint)
+
+    def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
+        """Run the selection rule (task or paper, from the settings) over posed grasp messages."""
+        hand_points, hand_normals = self._posed(hand_name, grasps, header)   # contact where the hand faces
         fields = _fields_on(points, affordance_map)
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
@@ -362,6 +396,14 @@ class Planner:
         config = self.settings.selection
         selection = self._selection(hand_name, points, valid, validated.header, affordance_map)
         ranked = GraspArray(header=validated.header, request_id=validated.request_id)
+        recheck_note = ''
+        if self._rechecks():     # the rule reads the refined hands loosely: those that keep the task go first
+            keeps = self._keeps_task(hand_name, points, valid, validated.header, affordance_map)
+            order = [k for k in selection.order if keeps[k]] + [k for k in selection.order if not keeps[k]]
+            selection = replace(selection, order=np.asarray(order))
+            recheck_note = (f'; after physics {int(keeps.sum())} of {len(valid)} valid grasps still hold '
+                            'mostly the hold parts with the free parts free' +
+                            ('' if keeps.any() else ' (none: the best compromise)'))
         for k in selection.order:
             grasp = valid[k]
             distance = float(np.sqrt(selection.chamfer_m2[k]))
@@ -380,7 +422,7 @@ class Planner:
                    f'distance to the {"hold" if selection.mode == "task" else "affordance"} region '
                    f'{best.quality.affordance_distance_m * 1000:.1f} mm')
         if selection.mode == 'task':
-            message += _free_note(selection, bool(affordance_map.free_labels))
+            message += _free_note(selection, bool(affordance_map.free_labels)) + recheck_note
         return PlanResult(best, ranked, affordance_map, {}, message,
                           points[selection.contact_masks[selection.best]])
 

@@ -39,7 +39,7 @@
   Chamfer distance (squared terms, Fan et al. 2017) to the text's affordance region. It puts the hand *on*
   the named region: for "pour" that is the spout.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -66,6 +66,14 @@ HOLD_SAMPLING_SHARE = 0.5
 # functional judge counts contact so; the selector may (``facing_cos``), off by default: it reads unrefined
 # hands that sink into the cloud, and on the functional benchmark the test did not help there (README).
 FACING_COS = -0.5
+# After physics the hand sits on the surface (refined), so its contact can be read as the judge reads it:
+# facing contact, most of it on the hold parts.
+REFINED_HOLD_FRACTION = 0.5
+# The planner's defaults for that check (selector_node's recheck_refined, recheck_look_past; the functional
+# benchmark's --no-recheck-refined, --recheck-look-past): on, and no physics beyond the batch of the first
+# valid grasp. Measured: selector README, *Checking the refined grasp*.
+RECHECK_REFINED = True
+RECHECK_LOOK_PAST = 0
 
 
 class SelectionError(ValueError):
@@ -314,6 +322,28 @@ def select_task_grasp(object_points: np.ndarray, object_normals: np.ndarray, hol
     return Selection(with_contact[keys], chamfer, counts, masks, sure.hold_mask, sure.hold_contacts,
                      sure.touched, sure.free_mask, 'task', sure.relaxed, sure.holds, sure.unseen_free,
                      keeps_maybe)
+
+
+def keeps_task_when_refined(object_points: np.ndarray, object_normals: np.ndarray, hold_scores: np.ndarray,
+                            free_scores: np.ndarray, region_threshold: float, hand_points: np.ndarray,
+                            hand_normals: np.ndarray, config: SelectionConfig = SelectionConfig(),
+                            viewpoint=None) -> np.ndarray:
+    """(K,) bool: refined hands (K, M, 3) that hold mostly the hold parts and touch no free part.
+
+    The ranking reads the sampled hands, which sink into the cloud and touch everything near them; after
+    physics the refined hand rests on the surface, so contact counts where its skin faces the surface
+    (``FACING_COS``) and at least ``REFINED_HOLD_FRACTION`` of it must be on the hold region, as the
+    functional judge demands. The free check stays the ranking's (a finger pressed into a thin rim still
+    blocks it).
+    """
+    strict = replace(config, mode='task', facing_cos=FACING_COS,
+                     min_hold_fraction=max(config.min_hold_fraction, REFINED_HOLD_FRACTION))
+    try:
+        selection = select_task_grasp(object_points, object_normals, hold_scores, free_scores,
+                                      region_threshold, hand_points, strict, viewpoint, hand_normals)
+    except SelectionError:          # no facing contact at all, or nothing to hold: nothing keeps the task
+        return np.zeros(len(hand_points), dtype=bool)
+    return selection.holds & (selection.free_touched == 0)
 
 
 @dataclass

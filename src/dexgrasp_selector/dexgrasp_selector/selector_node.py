@@ -103,6 +103,13 @@ PARAMETERS = {
         'best-first, task mode: this share of the candidates is sampled on the hold part alone when it is a '
         f'small part (a handle, a stem: at most {HOLD_PART_MAX_SHARE:.0%} of the cloud), in place of as many '
         'whole-cloud ones; 0: none', 0.0, 0.9)),
+    'recheck_refined': (PlanSettings.recheck_refined, ParameterDescriptor(description=(
+        'task mode: after physics, the valid grasps whose refined hand still holds mostly the hold parts '
+        '(contact where the skin faces the surface) and keeps the free parts free go first, and best-first '
+        'counts only those; false: the first valid ones, ranked on the sampled hands (before)'))),
+    'recheck_look_past': (PlanSettings.recheck_look_past, _integer(
+        'best-first, with recheck_refined: validate at most this many candidates past the batch of the first '
+        'valid one, looking for one that keeps the task (0: that batch only, no extra physics)', 0, 100000)),
     'contact_threshold_m': (0.01, _float('aligned distance under which an object point is in contact',
                                          1e-4, 0.1)),
     'facing_cos': (SelectionConfig.facing_cos, _float(
@@ -211,7 +218,8 @@ class SelectorNode(Node):
             viewpoint=viewpoint_of(value('single_view')),
             validation=value('validation'), validate_batch=value('validate_batch'),
             best_first_k=value('best_first_k'), max_validated=value('max_validated'),
-            hold_sampling=value('hold_sampling'))
+            hold_sampling=value('hold_sampling'), recheck_refined=value('recheck_refined'),
+            recheck_look_past=value('recheck_look_past'))
 
     def _check_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
