@@ -50,8 +50,8 @@ from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import HAND_NAMES
 from dexgrasp_hands.objects import estimate_normals
 from .selection import contact_regions, FACING_COS, FREE_CHECKS, hold_part_mask, HOLD_PART_MAX_SHARE, \
-    keeps_task_when_refined, RECHECK_LOOK_PAST, RECHECK_REFINED, \
-    HOLD_SAMPLING_SHARE, select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
+    HOLD_SAMPLING_SHARE, keeps_task_when_refined, RECHECK_LOOK_PAST, RECHECK_REFINED, \
+    select_functional_grasp, select_task_grasp, SelectionConfig, SelectionError
 
 JUDGE_CONTACT_M = 0.01        # aligned distance (true normals) under which a ground-truth point is touched
 JUDGE = SelectionConfig(JUDGE_CONTACT_M, facing_cos=FACING_COS)   # ... where the hand's skin faces it
@@ -500,6 +500,9 @@ class FunctionalBenchmark:
     def _best_first(self, rule, cloud, normals, segmentation, hands, verdicts, viewpoint) -> tuple:
         """(chosen index or -1, candidates validated, feasible): rank before physics, validate in order.
 
+        With ``recheck_refined`` (task rule) the first valid candidate that still keeps the task on its
+        refined pose is taken, else the first valid one; ``feasible`` is then that check's verdict.
+
         ``feasible`` (task rule; None for the paper's) says whether the selector, reading the cloud and the
         parts it was given, believed its choice holds the hold parts and keeps the free parts free: a
         failure it believed feasible is the parts' or the cloud's fault, one it did not is the candidates'.
@@ -525,12 +528,15 @@ class FunctionalBenchmark:
                     return int(i), start + len(chunk), feasible
                 if first_valid < 0:
                     first_valid, stop_at = int(i), start + len(chunk) + self.recheck_look_past
-                refined = verdicts.hands_of([i])
-                if keeps_task_when_refined(cloud, normals, segmentation.hold, segmentation.free,
-                                           TASK_REGION_THRESHOLD, refined.points, refined.normals,
-                                           self.config, viewpoint)[0]:
+                if self._keeps_task_refined(cloud, normals, segmentation, verdicts.hands_of([i]), viewpoint):
                     return int(i), start + len(chunk), True
         return first_valid, len(order), (False if first_valid >= 0 else None)
+
+    def _keeps_task_refined(self, cloud, normals, segmentation, refined: PosedHands, viewpoint) -> bool:
+        """Return whether one validated candidate's refined hand still keeps the task (as the planner)."""
+        return bool(keeps_task_when_refined(cloud, normals, segmentation.hold, segmentation.free,
+                                            TASK_REGION_THRESHOLD, refined.points, refined.normals,
+                                            self.config, viewpoint)[0])
 
 
 def case_key(obj_name: str, hand: str, view: str) -> str:
