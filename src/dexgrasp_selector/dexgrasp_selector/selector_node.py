@@ -105,8 +105,8 @@ PARAMETERS = {
         'whole-cloud ones; 0: none', 0.0, 0.9)),
     'recheck_refined': (PlanSettings.recheck_refined, ParameterDescriptor(description=(
         'task mode: after physics, the valid grasps whose refined hand still holds mostly the hold parts '
-        '(contact where the skin faces the surface) and keeps the free parts free go first, and best-first '
-        'counts only those; false: the first valid ones, ranked on the sampled hands (before)'))),
+        '(contact where the skin faces the surface) and keeps the free parts free go first '
+        '(recheck_look_past: how far best-first may look for one); false: the valid ones ranked as before'))),
     'recheck_look_past': (PlanSettings.recheck_look_past, _integer(
         'best-first, with recheck_refined: validate at most this many candidates past the batch of the first '
         'valid one, looking for one that keeps the task (0: that batch only, no extra physics)', 0, 100000)),
