@@ -59,7 +59,6 @@ WIDE_HELD_OUT = ('contactdb+mug', 'contactdb+cup', 'contactdb+knife', 'contactdb
                  'ycb+flat_screwdriver', 'ycb+adjustable_wrench', 'ycb+padlock', 'ycb+windex_bottle')
 # Near-copies of a held-out object, kept out of wide training too: the other sizes of the YCB cup set.
 _WIDE_EXCLUDED_FAMILIES = ('cups',)
-OBJECT_SETS = ('train', 'test', 'all', 'wide-train', 'wide-holdout')
 
 
 def wide_split() -> dict:
@@ -78,7 +77,7 @@ def wide_split() -> dict:
 
 
 def named_objects(names: list) -> list:
-    """Expand object-set names (``OBJECT_SETS``) among object names; duplicates dropped, order kept.
+    """Expand object-set names among object names; duplicates dropped, order kept.
 
     'train' and 'test' are the MultiDex split, 'all' both, 'wide-train' and 'wide-holdout' ``wide_split``.
     """

@@ -333,19 +333,28 @@ class Planner:
     def _rechecks(self) -> bool:
         return self.settings.recheck_refined and self.settings.selection.mode == 'task'
 
-    def _keeps_task(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
-        """(K,) bool: validated (refined) grasps that still keep the task (``keeps_task_when_refined``)."""
+    def _keeps_task(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map,
+                    posed: tuple | None = None):
+        """(K,) bool: validated (refined) grasps that still keep the task (``keeps_task_when_refined``).
+
+        ``posed``: the grasps' ``_posed`` hands when the caller has them already.
+        """
         fields = _fields_on(points, affordance_map)
         if 'hold' not in fields:
             return np.zeros(len(grasps), dtype=bool)
-        hand_points, hand_normals = self._posed(hand_name, grasps, header)
+        hand_points, hand_normals = posed or self._posed(hand_name, grasps, header)
         return keeps_task_when_refined(points, self._normals(points), fields['hold'], fields.get('free'),
                                        affordance_map.task_threshold, hand_points, hand_normals,
                                        self.settings.selection, self.settings.viewpoint)
 
-    def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map):
-        """Run the selection rule (task or paper, from the settings) over posed grasp messages."""
-        hand_points, hand_normals = self._posed(hand_name, grasps, header)   # contact where the hand faces
+    def _selection(self, hand_name: str, points: np.ndarray, grasps: list, header, affordance_map,
+                   posed: tuple | None = None):
+        """Run the selection rule (task or paper, from the settings) over posed grasp messages.
+
+        ``posed``: the grasps' ``_posed`` hands when the caller has them already.
+        """
+        # contact where the hand faces the surface
+        hand_points, hand_normals = posed or self._posed(hand_name, grasps, header)
         fields = _fields_on(points, affordance_map)
         threshold = self.settings.affordance_threshold
         threshold = affordance_map.threshold if threshold < 0 else threshold
@@ -394,11 +403,12 @@ class Planner:
             raise PlanError('select', f'none of the {len(validated.grasps)} validated grasps passed the '
                                       f'physics test ({reasons})')
         config = self.settings.selection
-        selection = self._selection(hand_name, points, valid, validated.header, affordance_map)
+        posed = self._posed(hand_name, valid, validated.header)     # once, for the rule and the check
+        selection = self._selection(hand_name, points, valid, validated.header, affordance_map, posed)
         ranked = GraspArray(header=validated.header, request_id=validated.request_id)
         recheck_note = ''
         if self._rechecks():     # the rule reads the refined hands loosely: those that keep the task go first
-            keeps = self._keeps_task(hand_name, points, valid, validated.header, affordance_map)
+            keeps = self._keeps_task(hand_name, points, valid, validated.header, affordance_map, posed)
             order = [k for k in selection.order if keeps[k]] + [k for k in selection.order if not keeps[k]]
             selection = replace(selection, order=np.asarray(order))
             recheck_note = (f'; after physics {int(keeps.sum())} of {len(valid)} valid grasps still hold '
