@@ -28,6 +28,7 @@ setup(
             'train_sampler = dexgrasp_sampler.workspace:main',
             'evaluate_sampler = dexgrasp_sampler.evaluation:main',
             'evaluation_table = dexgrasp_sampler.tables:main',
+            'harvest_grasps = dexgrasp_sampler.harvest:main',
         ],
     },
 )

@@ -70,3 +70,23 @@ def test_the_table_adds_the_mean_over_the_papers_four_hands_when_robotiq_is_in_i
                            "| Mean of the paper's 4 hands Succ. % | Clean % | Div. rad | Col. mm |")
     assert row.split(' | ')[-8].startswith('40.00') and row.split(' | ')[-4].startswith('50.00')
     assert paper.endswith('| – | – | – | – | 44.73 | – | 0.214 | 15.41 |')
+
+
+def test_a_single_view_cloud_is_one_side_of_the_object_and_the_run_records_it(tmp_path):
+    """--clouds single-view (issue 26): the sampler sees one camera view; the judge still the true mesh."""
+    import json
+    from dexgrasp_hands.camera import BENCHMARK_VIEW_ELEVATION_DEG, orbit_eye
+    from dexgrasp_sampler.evaluation import evaluation_cloud, main, single_view_azimuth_deg
+    name = 'ycb+apple'
+    full, view = evaluation_cloud(name, 'full', 2048), evaluation_cloud(name, 'single-view', 2048)
+    towards_camera = orbit_eye(single_view_azimuth_deg(name), BENCHMARK_VIEW_ELEVATION_DEG, 1.0)
+    centre = full.mean(axis=0)
+    assert 300 < len(view) < 4000
+    # the view holds the near side: its points lie towards the camera, a full cloud's on both sides
+    assert np.mean((view - centre) @ towards_camera > 0) > 0.85
+    assert 0.35 < np.mean((full - centre) @ towards_camera > 0) < 0.65
+    assert np.array_equal(view, evaluation_cloud(name, 'single-view', 2048))    # the same view every run
+    out = tmp_path / 'run'
+    assert main(['--hands', 'barrett', '--objects', name, '--n', '4', '--steps', '4', '--bootstrap', '10',
+                 '--clouds', 'single-view', '--out', str(out)]) == 0
+    assert json.loads((out / 'results.json').read_text())[0]['settings']['clouds'] == 'single-view'

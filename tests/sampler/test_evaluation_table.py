@@ -6,9 +6,9 @@ from dexgrasp_sampler.evaluation import report, save
 from test_evaluation import _result
 
 
-def _saved(folder, name, successes, n_per_object=2):
+def _saved(folder, name, successes, n_per_object=2, **settings):
     results = [_result(successes, [[0.0], [1.0]], [0.0, 0.001], hand='allegro')]
-    save([report(name, results, {'n_per_object': n_per_object, 'seed': 0}, bootstrap=20)], folder)
+    save([report(name, results, {'n_per_object': n_per_object, 'seed': 0, **settings}, bootstrap=20)], folder)
     return folder / 'results.json'
 
 
@@ -30,6 +30,16 @@ def test_rows_with_different_protocols_are_refused(tmp_path, capsys):
     assert "differ in 'n_per_object'" in capsys.readouterr().err
     with pytest.raises(ValueError):
         tables.check_comparable(tables.load_rows([str(first), str(second)]))
+
+
+def test_a_single_view_row_does_not_pass_for_a_full_cloud_row(tmp_path, capsys):
+    """Rows from before --clouds existed ran on full clouds: they compare with 'full', not 'single-view'."""
+    old = _saved(tmp_path / 'a', 'fullset', [True, True])
+    full = _saved(tmp_path / 'b', 'fullset', [True, False], clouds='full')
+    view = _saved(tmp_path / 'c', 'fullset', [True, False], clouds='single-view')
+    tables.check_comparable(tables.load_rows([str(old), str(full)]))
+    assert tables.main([str(old), str(view), '--out', str(tmp_path / 'table')]) == 2
+    assert "differ in 'clouds'" in capsys.readouterr().err
 
 
 def _baseline_checkpoint(hand, out):

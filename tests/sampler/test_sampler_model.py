@@ -181,3 +181,29 @@ def test_training_refuses_objects_kept_for_evaluation(tmp_path):
             load_training_data(TrainConfig(data_root=str(tmp_path), objects=objects), 256)
     with pytest.raises(FileNotFoundError):      # a training object passes the check; there is no data here
         load_training_data(TrainConfig(data_root=str(tmp_path), objects=(trained_on, 'wide-train')), 256)
+
+
+def test_single_view_copies_show_each_grasp_through_camera_views_centred_as_the_sampler_centres():
+    """Issue 26: --single-view-copies trains on what one depth camera sees, the grasp kept on the object."""
+    from dexgrasp_hands.objects import load_object
+    from dexgrasp_sampler.config import TrainConfig
+    from dexgrasp_sampler.dataset import load_training_data, single_view_points, training_view
+    from dexgrasp_sampler.sampler import prepare_cloud
+    name = 'contactdb+cube_medium'
+    full = load_training_data(TrainConfig(objects=(name,), hands=('allegro',)), 256)
+    views = load_training_data(TrainConfig(objects=(name,), hands=('allegro',), single_view_copies=2), 256)
+    n = len(full)
+    assert len(views) == 3 * n and views.object_names == [name, f'{name}#view0', f'{name}#view1']
+    assert views.info['single_view_copies'] == 2 and views.info['n_grasps'] == n
+    np.testing.assert_array_equal(views.h[:n], full.h)
+    for k in (1, 2):
+        rows = slice(k * n, (k + 1) * n)
+        assert np.all(views.object_index[rows] == k)
+        points = single_view_points(load_object(name).mesh, *training_view(name, k - 1, 2), seed=k - 1)
+        cloud, centre = prepare_cloud(points, 256)
+        np.testing.assert_allclose(views.object_clouds[k], cloud, atol=1e-6)
+        # the same grasp on the object: the view's frame is the object's moved by the view's centre
+        on_object = np.einsum('nij,nj->ni', views.rotation[rows], views.h[rows, :3]) + centre
+        in_full = np.einsum('nij,nj->ni', full.rotation, full.h[:, :3])
+        np.testing.assert_allclose(on_object, in_full, atol=1e-5)
+        assert np.linalg.norm(centre) > 0.005          # a view's box is not the object's

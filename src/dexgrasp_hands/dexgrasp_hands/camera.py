@@ -154,6 +154,25 @@ def orbit_eye(azimuth_deg: float, elevation_deg: float, distance_m: float,
     return np.asarray(target, dtype=np.float64) + distance_m * direction
 
 
+# The benchmarks' camera (crosscheck_reconstruction, evaluate_sampler --clouds single-view): a 160 x 120
+# depth sensor with a 60 degree field of view, half a metre from the object, 30 degrees above it.
+BENCHMARK_FOV_DEG = 60.0
+BENCHMARK_INTRINSICS = PinholeIntrinsics.from_fov(160, 120, BENCHMARK_FOV_DEG)
+BENCHMARK_VIEW_DISTANCE_M, BENCHMARK_VIEW_ELEVATION_DEG = 0.5, 30.0
+
+
+def benchmark_view(mesh: trimesh.Trimesh, azimuth_deg: float, seed: int = 0,
+                   intrinsics: PinholeIntrinsics = BENCHMARK_INTRINSICS,
+                   elevation_deg: float | None = None) -> 'DepthView':
+    """Return one noisy view of ``mesh`` by the benchmarks' camera, from ``azimuth_deg`` about +z.
+
+    ``elevation_deg`` above the xy plane; default ``BENCHMARK_VIEW_ELEVATION_DEG``.
+    """
+    elevation = BENCHMARK_VIEW_ELEVATION_DEG if elevation_deg is None else elevation_deg
+    eye = orbit_eye(azimuth_deg, elevation, BENCHMARK_VIEW_DISTANCE_M)
+    return render_depth_view(mesh, look_at(eye), intrinsics, DepthNoise(), seed=seed)
+
+
 def _table_triangles(mesh: trimesh.Trimesh, half_size_m: float) -> tuple:
     """Return a square (2 triangles) in the plane of the mesh's lowest z, half_size_m around its middle."""
     low = mesh.bounds[0, 2]

@@ -36,7 +36,7 @@ import zlib
 
 import numpy as np
 
-from dexgrasp_hands.camera import DepthNoise, look_at, orbit_eye, PinholeIntrinsics, render_depth_view
+from dexgrasp_hands.camera import benchmark_view
 from dexgrasp_hands.hand_specs import hand_spec
 from dexgrasp_hands.objects import load_object, sample_object_cloud
 
@@ -52,8 +52,7 @@ from .validator import PhysicsValidator
 # of the README's two runs (the first four, then all eight: the rows file resumes).
 DEFAULT_OBJECTS = ('contactdb+water_bottle', 'ycb+pear', 'contactdb+mug', 'ycb+mug',
                    'contactdb+rubber_duck', 'contactdb+camera', 'contactdb+cup', 'ycb+windex_bottle')
-VIEW_DISTANCE_M, VIEW_ELEVATION_DEG, VIEW_FIRST_AZIMUTH_DEG = 0.5, 30.0, 30.0
-INTRINSICS = PinholeIntrinsics.from_fov(160, 120, 60.0)
+VIEW_FIRST_AZIMUTH_DEG = 30.0     # the first single view's azimuth; the others evenly around the object
 # The noise floor: the true mesh itself, with every grasp moved 1 mm in a random direction. No model of a
 # cloud is better than a millimetre, so no model can agree with the mesh better than this does.
 MESH_SHIFTED, SHIFT_M = 'mesh-1mm', 0.001
@@ -119,9 +118,7 @@ def object_clouds(mesh, n_points: int, n_views: int, seed: int = 0) -> list:
     """Return [(view name, points (N, 3) in the object frame, viewpoint or None)]: full, then single views."""
     clouds = [('full', sample_object_cloud(mesh, n_points, seed).points.astype(np.float64), None)]
     for k in range(n_views):
-        eye = orbit_eye(VIEW_FIRST_AZIMUTH_DEG + 360.0 * k / max(n_views, 1), VIEW_ELEVATION_DEG,
-                        VIEW_DISTANCE_M)
-        view = render_depth_view(mesh, look_at(eye), INTRINSICS, DepthNoise(), seed=seed + k)
+        view = benchmark_view(mesh, VIEW_FIRST_AZIMUTH_DEG + 360.0 * k / max(n_views, 1), seed=seed + k)
         clouds.append((f'view{k}', view.points('object'), view.eye))
     return clouds
 

@@ -66,6 +66,11 @@ class TrainConfig:
     """Training loop (paper: Adam, lr 1e-4, batch 64, 2000 epochs on a GPU)."""
 
     data_root: str = 'src/dexgrasp_dataset/data'
+    # further dataset roots trained on with data_root (harvest_grasps writes one); same objects filter
+    extra_data_roots: tuple = ()
+    # issue 26: every grasp also seen through this many depth-camera views of its object (a robot's one
+    # camera sees one side); 0: full clouds only, as the paper
+    single_view_copies: int = 0
     hands: tuple = ()                 # empty: all hands in the data
     objects: tuple = ()               # empty: the MultiDex training split
     include_unvalidated: bool = False  # development only: unvalidated shards (recorded in the checkpoint)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dexgrasp_dataset.dataset import DATASET_VERSION, INDEX_NAME, load_dataset, read_index
+from dexgrasp_dataset.dataset import DATASET_VERSION, INDEX_NAME, GraspDataset, load_dataset, read_index
 from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.hand_specs import hand_spec, HAND_NAMES
@@ -89,6 +89,38 @@ class TrainingData:
                 distances[part] = self._hand_distance(model, part)
         return replace(self, hand_distance=distances)
 
+    def with_single_views(self, copies: int, n_object_points: int) -> 'TrainingData':
+        """Return this data plus ``copies`` depth-camera views of each object, each with all its grasps.
+
+        A view is centred as the sampler centres any cloud (``prepare_cloud``: its own bounding box), so
+        each copied grasp is moved by the view's centre: the network learns where the unseen side is.
+        """
+        from .sampler import prepare_cloud
+        names, clouds, rows, h, view_index = [], [], [], [], []
+        for index, name in enumerate(self.object_names):
+            mesh = load_object(name).mesh
+            own = np.flatnonzero(self.object_index == index)
+            for k in range(copies):
+                points = single_view_points(mesh, *training_view(name, k, copies), seed=k)
+                cloud, centre = prepare_cloud(points, n_object_points)
+                names.append(f'{name}{VIEW_SUFFIX}{k}')
+                clouds.append(cloud)
+                rows.append(own)
+                view_index.append(np.full(len(own), len(self.object_names) + len(names) - 1))
+                moved = self.h[own].copy()
+                moved[:, :3] -= np.einsum('nji,j->ni', self.rotation[own], centre)   # R^T (t - c)
+                h.append(moved)
+        if not names:
+            return self
+        rows = np.concatenate(rows)
+        info = dict(self.info, single_view_copies=copies, n_grasps_with_views=int(len(self.h) + len(rows)))
+        return TrainingData(np.concatenate([self.h, *h]).astype(np.float32),
+                            np.concatenate([self.mask, self.mask[rows]]),
+                            np.concatenate([self.hand_class, self.hand_class[rows]]),
+                            np.concatenate([self.rotation, self.rotation[rows]]),
+                            np.concatenate([self.object_index, *view_index]), self.object_names + names,
+                            np.concatenate([self.object_clouds, np.stack(clouds)]).astype(np.float32), info)
+
     @torch.no_grad()
     def _hand_distance(self, model, rows) -> np.ndarray:
         h = torch.as_tensor(self.h[rows], dtype=torch.float32)
@@ -97,6 +129,33 @@ class TrainingData:
         clouds = torch.as_tensor(self.object_clouds[self.object_index[rows]], dtype=torch.float32)
         clouds = torch.einsum('bji,bnj->bni', rotation, clouds)                    # R^T p, as in batch()
         return torch.cdist(clouds, hand).amin(dim=2).numpy()
+
+
+# The single view's sensor: the benchmarks' camera (dexgrasp_hands.camera) at 320 x 240 (a D4xx-class
+# sensor at half resolution), so that a view holds about as many points as the 2048 of a full cloud
+# (0.5k-4k on the test and wide held-out objects) and a figure measures the missing side, not sparsity.
+SINGLE_VIEW_PIXELS = (320, 240)
+VIEW_SUFFIX = '#view'     # a training object name plus this and k: the k-th camera view of that object
+TRAINING_VIEW_ELEVATIONS_DEG = (20.0, 45.0)   # alternating, so training sees low and high cameras
+
+
+def single_view_points(mesh, azimuth_deg: float, elevation_deg: float | None = None,
+                       seed: int = 0) -> np.ndarray:
+    """Return one noisy depth view of ``mesh`` (points in its frame) by the single-view sensor, 0.5 m away."""
+    from dexgrasp_hands.camera import benchmark_view, BENCHMARK_FOV_DEG, PinholeIntrinsics
+    sensor = PinholeIntrinsics.from_fov(*SINGLE_VIEW_PIXELS, BENCHMARK_FOV_DEG)
+    return benchmark_view(mesh, azimuth_deg, seed, sensor, elevation_deg).points('object')
+
+
+def training_view(name: str, k: int, copies: int) -> tuple:
+    """Return (azimuth, elevation), degrees, of an object's k-th training view.
+
+    The views are spread round the object from an azimuth fixed by its name; elevations alternate.
+    """
+    import zlib
+    offset = zlib.crc32(name.encode()) % 360
+    elevation = TRAINING_VIEW_ELEVATIONS_DEG[k % len(TRAINING_VIEW_ELEVATIONS_DEG)]
+    return (offset + 360.0 * k / copies) % 360, elevation
 
 
 def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:
@@ -117,6 +176,18 @@ def _raw_grasp_sets(root: Path, hands, objects) -> list:
             continue
         sets.append(GraspSet.load(root / shard['file']))
     return sets
+
+
+def _joined(datasets: list) -> GraspDataset:
+    """One GraspDataset of several roots' (their grasps one after another)."""
+    if len(datasets) == 1:
+        return datasets[0]
+    arrays = {name: np.concatenate([getattr(d, name) for d in datasets])
+              for name in ('hand_class', 'object_names', 'rotation', 'translation', 'h', 'mask')}
+    filled = [d for d in datasets if len(d.h)]
+    keys = set.intersection(*(set(d.extras) for d in filled)) if filled else set()
+    extras = {key: np.concatenate([d.extras[key] for d in filled]) for key in keys}
+    return GraspDataset(**arrays, extras=extras)
 
 
 def build_training_data(grasp_sets_or_dataset, n_object_points: int, cloud_seed: int = 0,
@@ -172,13 +243,20 @@ def load_training_data(config: TrainConfig, n_object_points: int) -> TrainingDat
             'index_sha256': hashlib.sha256(index_bytes).hexdigest(),
             'include_unvalidated': config.include_unvalidated, 'raw_unfiltered': config.raw_unfiltered,
             'validated': not (config.include_unvalidated or config.raw_unfiltered)}
+    if config.extra_data_roots:
+        info['extra_data_roots'] = [{'data_root': str(Path(r).resolve()), 'index_sha256': hashlib.sha256(
+            (Path(r) / INDEX_NAME).read_bytes()).hexdigest()} for r in config.extra_data_roots]
     if config.raw_unfiltered:
+        if config.extra_data_roots:
+            raise ValueError('raw_unfiltered reads one data root; leave extra_data_roots empty')
         source = _raw_grasp_sets(root, hands, objects)
         info['selection'] = 'every synthesized grasp (unvalidated, geometric pre-filter ignored)'
     else:
-        source = load_dataset(root, hands=hands, objects=objects,
-                              include_unvalidated=config.include_unvalidated)
+        source = _joined([load_dataset(r, hands=hands, objects=objects,
+                                       include_unvalidated=config.include_unvalidated)
+                          for r in [root, *map(Path, config.extra_data_roots)]])
         info['selection'] = ('valid grasps of validated shards' if not config.include_unvalidated
                              else 'valid grasps of validated shards + candidate_ok grasps of '
                              'unvalidated ones')
-    return build_training_data(source, n_object_points, config.object_cloud_seed, info)
+    data = build_training_data(source, n_object_points, config.object_cloud_seed, info)
+    return data.with_single_views(config.single_view_copies, n_object_points)

@@ -2,7 +2,8 @@
 
 For every (hand, test object) it samples N grasps (the sampler rotates the object randomly, as the paper
 does), judges them with the Physics Discriminator (paper protocol, refinement on) and reports per hand and
-as the mean over hands:
+as the mean over hands. The sampler sees 2048 surface samples, or with ``--clouds single-view`` one depth
+camera's view (issue 26); the judge always has the true mesh.
 
 * success rate: share of raw samples that pass the physics test, %;
 * diversity: standard deviation of the joint angles over the successful grasps (mean over joints), rad;
@@ -28,6 +29,7 @@ PAPER_FULLSET = {'success_pct': 44.73, 'diversity_rad': 0.214, 'collision_mm': 1
 # The hands the paper's means are over (its Robotiq-3F model collided with itself in Isaac Gym).
 PAPER_HANDS = ('ezgripper', 'barrett', 'allegro', 'shadowhand')
 CLEAN_PENETRATION_M = 0.005     # a clean success: valid and no deeper into the object than this
+CLOUD_KINDS = ('full', 'single-view')   # what the sampler sees: surface samples, or one depth camera's view
 
 
 @dataclass
@@ -187,6 +189,7 @@ class SamplerSetup:
     steps: int
     points_per_object: int
     guidance: object = None
+    clouds: str = 'full'
 
 
 def evaluate_on_dask(setup: SamplerSetup, hands, objects=None, n_per_object: int = 64, seed: int = 0,
@@ -235,7 +238,7 @@ def _worker_evaluation(setup: SamplerSetup) -> tuple:
         torch.set_num_threads(1)
         timings = []
         sample = _sample_function(_samplers_by_hand(setup.checkpoints), setup.kind, setup.steps,
-                                  setup.points_per_object, setup.guidance, timings)
+                                  setup.points_per_object, setup.guidance, timings, setup.clouds)
         # The worker is a daemonic process: the validator simulates in it, not in processes of its own.
         _WORKER_EVALUATION = (setup, sample, in_process_validator(), timings)
     return _WORKER_EVALUATION[1:]
@@ -358,16 +361,36 @@ def _samplers_by_hand(checkpoints: list) -> dict:
     return by_hand
 
 
-def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: int, guidance=None,
-                     timings: list | None = None):
+def single_view_azimuth_deg(object_name: str) -> float:
+    """Return the azimuth an object is seen from in ``--clouds single-view`` (fixed by its name)."""
+    import zlib
+    return float(zlib.crc32(object_name.encode()) % 360)
+
+
+def evaluation_cloud(object_name: str, clouds: str, points_per_object: int) -> np.ndarray:
+    """Return the cloud the sampler sees (object frame): surface samples or one camera view.
+
+    The grasps are judged on the true mesh either way, so a single view's figure is what a robot with one
+    depth camera gets (issue 26).
+    """
     from dexgrasp_hands.objects import load_object, sample_object_cloud
+    mesh = load_object(object_name).mesh
+    if clouds == 'full':
+        return sample_object_cloud(mesh, points_per_object, 0).points
+    if clouds == 'single-view':
+        from .dataset import single_view_points
+        return single_view_points(mesh, single_view_azimuth_deg(object_name))
+    raise ValueError(f'clouds {clouds!r}; expected one of {CLOUD_KINDS}')
+
+
+def _sample_function(by_hand: dict, kind: str, steps: int, points_per_object: int, guidance=None,
+                     timings: list | None = None, cloud_kind: str = 'full'):
     from .guidance import UNGUIDED
     clouds = {}
 
     def sample(hand, object_name, n, seed):
         if object_name not in clouds:
-            mesh = load_object(object_name).mesh
-            clouds[object_name] = sample_object_cloud(mesh, points_per_object, 0).points
+            clouds[object_name] = evaluation_cloud(object_name, cloud_kind, points_per_object)
         result = by_hand[hand].sample(clouds[object_name], hand, n, kind, steps, seed, object_name,
                                       guidance=guidance or UNGUIDED)
         if timings is not None:
@@ -396,6 +419,10 @@ def main(argv=None) -> int:
     parser.add_argument('--sampler', default='ddim', choices=('ddim', 'ddpm'))
     parser.add_argument('--steps', type=int, default=10, help='DDIM steps')
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--clouds', default='full', choices=CLOUD_KINDS,
+                        help="what the sampler sees: 2048 surface samples ('full') or one noisy depth view "
+                             "(dataset.single_view_points: 320 x 240, 0.5 m, 30 degrees up, from an azimuth "
+                             "fixed by the object's name); judged on the true mesh either way")
     parser.add_argument('--bootstrap', type=int, default=1000)
     parser.add_argument('--out', type=Path, default=Path('out/evaluation'))
     from dexgrasp_dataset.cluster import add_scheduler_argument, scheduler_address, SchedulerUnreachable
@@ -412,7 +439,7 @@ def main(argv=None) -> int:
         parser.error(f'--guidance {guidance.mode} guides DDIM steps; use --sampler ddim')
     by_hand = _samplers_by_hand(args.checkpoint)
     timings = []
-    sample = _sample_function(by_hand, args.sampler, args.steps, 2048, guidance, timings)
+    sample = _sample_function(by_hand, args.sampler, args.steps, 2048, guidance, timings, args.clouds)
     hands = [hand_spec(h).name for h in args.hands if hand_spec(h).name in by_hand]
     objects = named_objects(args.objects or ['test'])
     bar = tqdm(total=len(hands) * len(objects), unit='pair')
@@ -425,7 +452,7 @@ def main(argv=None) -> int:
         results = evaluate(sample, validate_grasp_set, hands, objects, args.n, args.seed, progress)
     else:
         checkpoints = tuple(str(Path(c).resolve()) for c in args.checkpoint) if args.checkpoint else None
-        setup = SamplerSetup(checkpoints, args.sampler, args.steps, 2048, guidance)
+        setup = SamplerSetup(checkpoints, args.sampler, args.steps, 2048, guidance, args.clouds)
         try:
             results, timings = evaluate_on_dask(setup, hands, objects, args.n, args.seed, progress,
                                                 scheduler_address(args.scheduler), args.workers)
@@ -441,7 +468,7 @@ def main(argv=None) -> int:
         steps = lengths[0] if len(lengths) == 1 else lengths
     settings = {'checkpoint': sorted({str(s.checkpoint) for s in used.values()}),
                 'sampler': args.sampler, 'steps': steps,
-                'n_per_object': args.n, 'objects': objects, 'seed': args.seed,
+                'n_per_object': args.n, 'objects': objects, 'seed': args.seed, 'clouds': args.clouds,
                 'protocol': 'paper (0.5 m/s^2, 2 cm, refinement on), MuJoCo',
                 'wall_s': round(time.perf_counter() - started, 1),
                 'guidance': guidance.as_dict(), 'sampling_s': round(sum(timings), 2),

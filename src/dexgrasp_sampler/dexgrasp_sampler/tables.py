@@ -14,7 +14,8 @@ import sys
 from .evaluation import EvaluationReport, HandMetrics, markdown_table, Metric, save
 
 # Settings that must agree between rows for their numbers to compare.
-COMPARED_SETTINGS = ('n_per_object', 'objects', 'seed', 'protocol')
+COMPARED_SETTINGS = ('n_per_object', 'objects', 'seed', 'protocol', 'clouds')
+SETTING_DEFAULTS = {'clouds': 'full'}      # what rows made before a setting existed ran with
 
 
 def _hand_metrics(values: dict) -> HandMetrics:
@@ -48,7 +49,7 @@ def load_rows(specs: list) -> list:
 def check_comparable(rows: list) -> None:
     """Raise ValueError naming the first setting on which two rows differ."""
     for key in COMPARED_SETTINGS:
-        seen = {json.dumps(row.settings.get(key), sort_keys=True) for row in rows}
+        seen = {json.dumps(row.settings.get(key, SETTING_DEFAULTS.get(key)), sort_keys=True) for row in rows}
         if len(seen) > 1:
             raise ValueError(f'rows differ in {key!r} ({sorted(seen)}): their numbers do not compare')
 

@@ -296,10 +296,16 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--ablation', default='fullset', choices=ABLATIONS)
     parser.add_argument('--data-root', default=TrainConfig.data_root)
+    parser.add_argument('--extra-data-roots', nargs='*', default=[],
+                        help='further dataset roots (e.g. harvest_grasps output) trained on with --data-root')
     parser.add_argument('--hands', nargs='*', default=[], help='hands to train on (default: all in the data)')
     parser.add_argument('--objects', nargs='*', default=[],
                         help="objects or sets: 'train' (MultiDex), 'wide-train' (issue 30's wider set); "
                              'default: the MultiDex training split; evaluation objects are refused')
+    parser.add_argument('--single-view-copies', type=int, default=TrainConfig.single_view_copies,
+                        help='also show every grasp with this many depth-camera views of its object '
+                             '(issue 26: one checkpoint for full clouds and single views); '
+                             '0: full clouds only')
     parser.add_argument('--include-unvalidated', action='store_true', help='development only')
     parser.add_argument('--raw-unfiltered', action='store_true', help='development only: every grasp')
     parser.add_argument('--iterations', type=int, default=TrainConfig.n_iterations)
@@ -328,7 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args) -> SamplerConfig:
     """Return the SamplerConfig the command line describes."""
-    train_config = TrainConfig(data_root=args.data_root, hands=tuple(args.hands), objects=tuple(args.objects),
+    if args.single_view_copies < 0:
+        raise ValueError(f'--single-view-copies {args.single_view_copies}: expected 0 or more')
+    train_config = TrainConfig(data_root=args.data_root, extra_data_roots=tuple(args.extra_data_roots),
+                               single_view_copies=args.single_view_copies,
+                               hands=tuple(args.hands), objects=tuple(args.objects),
                                include_unvalidated=args.include_unvalidated,
                                raw_unfiltered=args.raw_unfiltered, lr=args.lr, batch_size=args.batch_size,
                                n_iterations=args.iterations, ema_decay=args.ema_decay, seed=args.seed,
