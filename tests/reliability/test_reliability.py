@@ -119,8 +119,11 @@ def test_an_object_at_0_2_5_100_m_gets_the_same_plan_in_its_frame(runner, points
         # same grasp to within a millimetre (0.3 mm measured with the Poisson model).
         np.testing.assert_allclose(_position(response.best_grasp) - offset, _position(reference.best_grasp),
                                    atol=1e-3)
-        # The float32 cloud is quantized differently out there: one borderline grasp of 16 may flip.
-        assert len({grasp.id for grasp in response.candidates.grasps} ^ valid) <= 1, response.message
+        # The float32 cloud is quantized differently out there (a 0.5 um grid at 5 m, 8 um at 100 m) and the
+        # collision model is rebuilt from it: a borderline grasp of 16 may flip, two at 100 m (measured with
+        # the harvested sampler: none at 2 m, grasp 0 at 5 m, grasps 0 and 10 at 100 m).
+        flipped = {grasp.id for grasp in response.candidates.grasps} ^ valid
+        assert len(flipped) <= (2 if distance >= 100 else 1), response.message
 
 
 def test_a_seeded_plan_is_the_same_warm_and_after_the_peers_restart(runner, points):
