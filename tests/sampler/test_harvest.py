@@ -35,6 +35,8 @@ def test_harvest_writes_the_valid_grasps_as_validated_shards_and_resumes(tmp_pat
     # a rerun finds every shard on disk and writes nothing; one more round writes only that round
     assert harvest(tmp_path, SETUP, _config(), ['allegro'], [OBJECT], rounds=2) == []
     assert [m['seed'] for m in harvest(tmp_path, SETUP, _config(), ['allegro'], [OBJECT], rounds=3)] == [2]
+    later = harvest(tmp_path / 'later', SETUP, _config(), ['allegro'], [OBJECT], rounds=1, first_round=3)
+    assert [m['seed'] for m in later] == [3]
 
 
 def test_the_same_shard_comes_out_the_same_and_a_depth_cap_narrows_it(tmp_path):

@@ -56,9 +56,14 @@ def checkpoint_identity(path) -> str:
     return f'{path.name}@{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}'
 
 
-def harvest_jobs(hands, objects, rounds: int) -> list:
-    """Return (hand, object, round) of every shard, round-major: a stopped run has covered every pair."""
-    return [(hand_spec(hand).name, name, r) for r in range(rounds) for hand in hands for name in objects]
+def harvest_jobs(hands, objects, rounds: int, first_round: int = 0) -> list:
+    """Return (hand, object, round) of every shard, round-major: a stopped run has covered every pair.
+
+    Rounds ``first_round`` to ``first_round + rounds - 1``: a harvest by a newer checkpoint into a root of its
+    own starts after the rounds of the one before, so that no two shards share a seed.
+    """
+    return [(hand_spec(hand).name, name, r) for r in range(first_round, first_round + rounds)
+            for hand in hands for name in objects]
 
 
 def harvest_seed(hand: str, object_name: str, round_index: int) -> int:
@@ -104,7 +109,7 @@ def harvest_shard(setup: SamplerSetup, config: HarvestConfig, job) -> tuple:
 
 
 def harvest(root, setup: SamplerSetup, config: HarvestConfig, hands, objects, rounds: int,
-            address: str | None = None, workers: int = 1, progress=None) -> list:
+            address: str | None = None, workers: int = 1, progress=None, first_round: int = 0) -> list:
     """Write every missing shard under ``root`` and rebuild its index; return the new shards' metadata.
 
     ``address``/``workers`` as ``dexgrasp_dataset.cluster.run_on_dask``; ``workers`` 1 with no address
@@ -115,7 +120,8 @@ def harvest(root, setup: SamplerSetup, config: HarvestConfig, hands, objects, ro
     if reserved:
         raise ValueError(f'{reserved} are kept for evaluation; a harvest is training data')
     root = Path(root)
-    jobs = [job for job in harvest_jobs(hands, objects, rounds) if not shard_done(root, *job, HARVEST_MODE)]
+    jobs = [job for job in harvest_jobs(hands, objects, rounds, first_round)
+            if not shard_done(root, *job, HARVEST_MODE)]
     written = []
 
     def finished(outcome):
@@ -175,6 +181,8 @@ def main(argv=None) -> int:
     parser.add_argument('--exclude', nargs='*', default=[], help='object names or sets to leave out')
     parser.add_argument('--n', type=int, default=64, help='samples per shard')
     parser.add_argument('--rounds', type=int, default=1, help='shards per (hand, object)')
+    parser.add_argument('--first-round', type=int, default=0,
+                        help='number of the first round (its seeds): past the rounds of an earlier harvest')
     parser.add_argument('--steps', type=int, default=10, help='DDIM steps')
     parser.add_argument('--max-penetration-mm', type=float, default=None,
                         help='keep only valid grasps no deeper than this (default: every valid grasp)')
@@ -188,7 +196,7 @@ def main(argv=None) -> int:
     depth = None if args.max_penetration_mm is None else args.max_penetration_mm / 1000
     config = HarvestConfig(checkpoint_identity(checkpoint), 'ddim', args.steps, args.n, 2048, depth)
     from dexgrasp_dataset.dataset import shard_done
-    jobs = harvest_jobs(args.hands, objects, args.rounds)
+    jobs = harvest_jobs(args.hands, objects, args.rounds, args.first_round)
     bar = tqdm(total=len(jobs), unit='shard',
                initial=sum(shard_done(args.root, *job, HARVEST_MODE) for job in jobs))
 
@@ -200,7 +208,7 @@ def main(argv=None) -> int:
     try:
         address = None if serial else scheduler_address(args.scheduler)
         harvest(args.root, setup, config, args.hands, objects, args.rounds, address,
-                1 if serial else args.workers, progress)
+                1 if serial else args.workers, progress, args.first_round)
     except (SchedulerUnreachable, ValueError) as error:
         print(error, file=sys.stderr)
         return 2
