@@ -76,7 +76,8 @@ def test_a_single_view_cloud_is_one_side_of_the_object_and_the_run_records_it(tm
     """--clouds single-view (issue 26): the sampler sees one camera view; the judge still the true mesh."""
     import json
     from dexgrasp_hands.camera import BENCHMARK_VIEW_ELEVATION_DEG, orbit_eye
-    from dexgrasp_sampler.evaluation import evaluation_cloud, main, single_view_azimuth_deg
+    from dexgrasp_sampler.dataset import single_view_azimuth_deg
+    from dexgrasp_sampler.evaluation import evaluation_cloud, main
     name = 'ycb+apple'
     full, view = evaluation_cloud(name, 'full', 2048), evaluation_cloud(name, 'single-view', 2048)
     towards_camera = orbit_eye(single_view_azimuth_deg(name), BENCHMARK_VIEW_ELEVATION_DEG, 1.0)

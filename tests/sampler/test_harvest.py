@@ -13,8 +13,8 @@ SETUP = SamplerSetup(None, 'ddim', 4, 512)
 
 
 def _config(n=8, depth=None):
-    from dexgrasp_sampler.harvest import HarvestConfig, checkpoint_identity
-    return HarvestConfig(checkpoint_identity(None), 'ddim', 4, n, 512, depth)
+    from dexgrasp_sampler.harvest import HarvestConfig
+    return HarvestConfig.of(SETUP, n, depth)
 
 
 def test_harvest_writes_the_valid_grasps_as_validated_shards_and_resumes(tmp_path):

@@ -147,15 +147,19 @@ def single_view_points(mesh, azimuth_deg: float, elevation_deg: float | None = N
     return benchmark_view(mesh, azimuth_deg, seed, sensor, elevation_deg).points('object')
 
 
+def single_view_azimuth_deg(object_name: str) -> float:
+    """Return the azimuth an object is first seen from (fixed by its name): ``--clouds single-view``'s."""
+    import zlib
+    return float(zlib.crc32(object_name.encode()) % 360)
+
+
 def training_view(name: str, k: int, copies: int) -> tuple:
     """Return (azimuth, elevation), degrees, of an object's k-th training view.
 
-    The views are spread round the object from an azimuth fixed by its name; elevations alternate.
+    The views are spread round the object from ``single_view_azimuth_deg``; elevations alternate.
     """
-    import zlib
-    offset = zlib.crc32(name.encode()) % 360
     elevation = TRAINING_VIEW_ELEVATIONS_DEG[k % len(TRAINING_VIEW_ELEVATIONS_DEG)]
-    return (offset + 360.0 * k / copies) % 360, elevation
+    return (single_view_azimuth_deg(name) + 360.0 * k / copies) % 360, elevation
 
 
 def object_cloud(name: str, n_points: int, seed: int = 0) -> np.ndarray:

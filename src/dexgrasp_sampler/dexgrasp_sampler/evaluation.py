@@ -361,12 +361,6 @@ def _samplers_by_hand(checkpoints: list) -> dict:
     return by_hand
 
 
-def single_view_azimuth_deg(object_name: str) -> float:
-    """Return the azimuth an object is seen from in ``--clouds single-view`` (fixed by its name)."""
-    import zlib
-    return float(zlib.crc32(object_name.encode()) % 360)
-
-
 def evaluation_cloud(object_name: str, clouds: str, points_per_object: int) -> np.ndarray:
     """Return the cloud the sampler sees (object frame): surface samples or one camera view.
 
@@ -378,7 +372,7 @@ def evaluation_cloud(object_name: str, clouds: str, points_per_object: int) -> n
     if clouds == 'full':
         return sample_object_cloud(mesh, points_per_object, 0).points
     if clouds == 'single-view':
-        from .dataset import single_view_points
+        from .dataset import single_view_azimuth_deg, single_view_points
         return single_view_points(mesh, single_view_azimuth_deg(object_name))
     raise ValueError(f'clouds {clouds!r}; expected one of {CLOUD_KINDS}')
 

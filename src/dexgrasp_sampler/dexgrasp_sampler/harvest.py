@@ -40,6 +40,13 @@ class HarvestConfig:
     cloud_points: int = 2048
     max_penetration_m: float | None = None     # None: keep every valid grasp
 
+    @classmethod
+    def of(cls, setup: SamplerSetup, n_per_shard: int, max_penetration_m: float | None = None):
+        """Return the config of a harvest by ``setup``'s sampler (its one checkpoint, or the shipped one)."""
+        checkpoint = setup.checkpoints[0] if setup.checkpoints else None
+        return cls(checkpoint_identity(checkpoint), setup.kind, setup.steps, n_per_shard,
+                   setup.points_per_object, max_penetration_m)
+
     def to_dict(self) -> dict:
         """Return plain data (the shards' ``configs/<tag>.json``)."""
         return dict(asdict(self), source='harvest_grasps')
@@ -194,7 +201,7 @@ def main(argv=None) -> int:
     checkpoint = str(Path(args.checkpoint).resolve()) if args.checkpoint else None
     setup = SamplerSetup((checkpoint,) if checkpoint else None, 'ddim', args.steps, 2048)
     depth = None if args.max_penetration_mm is None else args.max_penetration_mm / 1000
-    config = HarvestConfig(checkpoint_identity(checkpoint), 'ddim', args.steps, args.n, 2048, depth)
+    config = HarvestConfig.of(setup, args.n, depth)
     from dexgrasp_dataset.dataset import shard_done
     jobs = harvest_jobs(args.hands, objects, args.rounds, args.first_round)
     bar = tqdm(total=len(jobs), unit='shard',
