@@ -27,6 +27,7 @@ setup(
             'segment_affordance = dexgrasp_affordance.cli:main',
             'train_affordance = dexgrasp_affordance.train:main',
             'evaluate_affordance = dexgrasp_affordance.evaluate:main',
+            'make_grasp_objects = dexgrasp_affordance.data.grasp_objects:main',
         ],
     },
 )

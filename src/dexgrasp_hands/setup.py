@@ -12,6 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.xml')),
+        ('share/' + package_name + '/objects/generated', glob('objects/generated/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -31,6 +31,7 @@ setup(
             'benchmark_graph = dexgrasp_selector.graph_benchmark:main',
             'benchmark_reliability = dexgrasp_selector.reliability:main',
             'evaluate_functional = dexgrasp_selector.functional_cli:main',
+            'select_functional_grasps = dexgrasp_selector.functional_harvest:main',
         ],
     },
 )

@@ -1,5 +1,6 @@
 """Procedural objects, views and the rule-labelled ContactDB meshes."""
 import numpy as np
+import pytest
 
 from dexgrasp_affordance.config import DataConfig, YCB_TRAINING_SCANS
 from dexgrasp_affordance.data.dataset import procedural_object, procedural_set
@@ -97,3 +98,26 @@ def test_ycb_scans_are_held_out_unless_a_run_asks_for_them():
     assert DataConfig.from_dict({'ycb_train': ['ycb+030_fork']}).ycb_train == ('ycb+030_fork',)
     assert not set(YCB_TRAINING_SCANS) & set(DataConfig().ycb_eval)
     assert set(YCB_TRAINING_SCANS) | set(DataConfig().ycb_eval) <= {f'ycb+{name}' for name in YCB_RULES}
+
+
+def test_generated_grasp_objects_are_the_committed_files_and_load_by_name(tmp_path):
+    from dexgrasp_affordance.data.grasp_objects import GRASP_FAMILIES, grasp_object, write_grasp_objects
+    from dexgrasp_hands.objects import generated_face_labels, generated_objects_dir, load_object, \
+        named_objects
+    names = write_grasp_objects(tmp_path, families=('mug', 'knife'), per_family=1)
+    assert names == ['generated+mug-0', 'generated+knife-0']
+    committed = generated_objects_dir()
+    assert (tmp_path / 'mug-0.ply').read_bytes() == (committed / 'mug-0.ply').read_bytes()
+    assert len(named_objects(['generated'])) == 3 * len(GRASP_FAMILIES)
+    mesh, labels = grasp_object('mug', 0)
+    assert np.array_equal(generated_face_labels('generated+mug-0'), labels)
+    assert {SEEN_LABELS[i] for i in labels} >= {'grasp', 'contain', 'pourable'}   # handle, inside, rim
+    loaded = load_object('generated+mug-0').mesh
+    assert len(loaded.faces) == len(labels)
+    assert np.allclose(loaded.bounds.mean(axis=0), 0, atol=1e-6)
+
+
+def test_a_missing_generated_object_names_the_command():
+    from dexgrasp_hands.objects import load_object, UnknownObject
+    with pytest.raises(UnknownObject, match='make_grasp_objects'):
+        load_object('generated+mug-99')

@@ -236,3 +236,17 @@ def test_hold_sampling_samples_a_share_of_a_tasks_candidates_on_its_small_hold_p
     assert all(set(r.success) == {'task', 'paper'} for r in results)    # every task judged, both rules
     with pytest.raises(ValueError, match='hold_sampling 1.0'):
         FunctionalBenchmark.__init__(object.__new__(FunctionalBenchmark), hold_sampling=1.0)
+
+
+def test_no_generated_training_object_is_a_benchmark_instance():
+    """The sampler trains on ``generated+`` objects; the functional benchmark's instances stay unseen."""
+    from dexgrasp_affordance.data.grasp_objects import grasp_object
+    from dexgrasp_selector.functional import procedural_object
+    for family in ('mug', 'teapot', 'knife'):
+        benchmark = [procedural_object(family, i).mesh for i in range(3)]
+        for index in range(3):
+            mesh, _ = grasp_object(family, index)
+            assert all(len(mesh.vertices) != len(other.vertices)
+                       or not np.allclose(mesh.vertices - mesh.vertices.mean(0),
+                                          other.vertices - other.vertices.mean(0), atol=1e-4)
+                       for other in benchmark)

@@ -101,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='grasp mode: which joints close the grasp (default flexion; HandSpec)')
     parser.add_argument('--objects', nargs='+', default=['train'],
                         help="object names, or 'train', 'test', 'all' (MultiDex split), 'wide-train' (issue "
-                             "30's wider training set, dexgrasp_hands.objects.wide_split); default train")
+                             "30's wider training set, dexgrasp_hands.objects.wide_split), 'generated' (the "
+                             "generated household objects); default train")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument('--seeds', nargs='+', type=int, default=[0], help='one shard per seed and pair')
     seeds.add_argument('--new-seeds', type=int, metavar='K',

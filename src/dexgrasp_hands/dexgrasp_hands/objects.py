@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 import torch
 import trimesh
 
-from .assets import asset_path
+from .assets import asset_path, package_file
 from .sdf_grid import SdfGrids
 
 
@@ -79,7 +79,8 @@ def wide_split() -> dict:
 def named_objects(names: list) -> list:
     """Expand object-set names among object names; duplicates dropped, order kept.
 
-    'train' and 'test' are the MultiDex split, 'all' both, 'wide-train' and 'wide-holdout' ``wide_split``.
+    'train' and 'test' are the MultiDex split, 'all' both, 'wide-train' and 'wide-holdout' ``wide_split``,
+    'generated' every generated training object.
     """
     chosen = []
     for name in names:
@@ -88,6 +89,8 @@ def named_objects(names: list) -> list:
             chosen += split['train'] + split['test'] if name == 'all' else split[name]
         elif name in ('wide-train', 'wide-holdout'):
             chosen += wide_split()[name.split('-')[1]]
+        elif name == GENERATED_DATASET:
+            chosen += generated_object_names()
         else:
             chosen.append(name)
     return list(dict.fromkeys(chosen))
@@ -128,11 +131,37 @@ def _ycb_mesh_path(short_name: str) -> Path:
     return matches[0]
 
 
+GENERATED_DATASET = 'generated'    # procedural training objects that make_grasp_objects writes
+
+
+def generated_objects_dir(source_tree: bool = False) -> Path:
+    """Return the folder of the ``generated+...`` objects (installed share, else the source tree's)."""
+    source = Path(__file__).resolve().parents[1]
+    if source_tree:
+        return source / 'objects' / GENERATED_DATASET
+    return package_file('dexgrasp_hands', f'objects/{GENERATED_DATASET}', source)
+
+
+def generated_object_names() -> list:
+    """Return every ``generated+<family>-<i>`` object on disk, sorted."""
+    return [f'{GENERATED_DATASET}+{path.stem}' for path in sorted(generated_objects_dir().glob('*.ply'))]
+
+
+def generated_face_labels(name: str) -> np.ndarray:
+    """Return a generated object's label per face (into ``dexgrasp_affordance.labels.SEEN_LABELS``)."""
+    return np.load(generated_objects_dir() / f'{name.partition("+")[2]}.labels.npy')
+
+
 def object_mesh_path(name: str) -> Path:
-    """Return the source mesh file of a MultiDex object name."""
+    """Return the source mesh file of an object name (MultiDex's, or a generated training object)."""
     dataset, _, short_name = name.partition('+')
     if not short_name:
         raise UnknownObject(f'object name {name!r} must look like "contactdb+mug" or "ycb+baseball"')
+    if dataset == GENERATED_DATASET:
+        path = generated_objects_dir() / f'{short_name}.ply'
+        if not path.exists():
+            raise UnknownObject(f'{name}: no {path} (make_grasp_objects writes the generated objects)')
+        return path
     if dataset == 'contactdb':
         try:
             return asset_path('objects', 'contactdb', f'{short_name}.stl')
@@ -140,7 +169,8 @@ def object_mesh_path(name: str) -> Path:
             raise UnknownObject(f'{name}: {error}') from error
     if dataset == 'ycb':
         return _ycb_mesh_path(short_name)
-    raise UnknownObject(f'object name {name!r}: dataset must be "contactdb" or "ycb", got {dataset!r}')
+    raise UnknownObject(f'object name {name!r}: dataset must be "contactdb", "ycb" or "{GENERATED_DATASET}", '
+                        f'got {dataset!r}')
 
 
 def clean_mesh(mesh: trimesh.Trimesh, sliver_area_fraction: float = 1e-3) -> tuple:

@@ -184,7 +184,8 @@ def main(argv=None) -> int:
     parser.add_argument('--checkpoint', default=None, help='default: the shipped checkpoint')
     parser.add_argument('--hands', nargs='+', default=list(HAND_NAMES))
     parser.add_argument('--objects', nargs='+', default=['wide-train'],
-                        help="object names or sets ('wide-train'); evaluation objects are refused")
+                        help="object names or sets ('wide-train', 'generated'); evaluation objects are "
+                             'refused')
     parser.add_argument('--exclude', nargs='*', default=[], help='object names or sets to leave out')
     parser.add_argument('--n', type=int, default=64, help='samples per shard')
     parser.add_argument('--rounds', type=int, default=1, help='shards per (hand, object)')

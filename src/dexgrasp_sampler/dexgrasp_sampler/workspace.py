@@ -300,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='further dataset roots (e.g. harvest_grasps output) trained on with --data-root')
     parser.add_argument('--hands', nargs='*', default=[], help='hands to train on (default: all in the data)')
     parser.add_argument('--objects', nargs='*', default=[],
-                        help="objects or sets: 'train' (MultiDex), 'wide-train' (issue 30's wider set); "
+                        help="objects or sets: 'train' (MultiDex), 'wide-train' (issue 30's wider set), "
+                             "'generated' (make_grasp_objects); "
                              'default: the MultiDex training split; evaluation objects are refused')
     parser.add_argument('--single-view-copies', type=int, default=TrainConfig.single_view_copies,
                         help='also show every grasp with this many depth-camera views of its object '

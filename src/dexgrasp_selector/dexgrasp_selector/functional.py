@@ -345,8 +345,11 @@ class FunctionalBenchmark:
                  hold_sampling: float = HOLD_SAMPLING_SHARE,
                  hold_part_max_share: float = HOLD_PART_MAX_SHARE, hold_sampler=None,
                  hold_weight: float = 1.0, affordance_rotations: int = DEFAULT_ROTATIONS,
-                 recheck_refined: bool = RECHECK_REFINED, recheck_look_past: int = RECHECK_LOOK_PAST):
+                 recheck_refined: bool = RECHECK_REFINED, recheck_look_past: int = RECHECK_LOOK_PAST,
+                 sampler_checkpoint=None):
         """Load the sampler, the affordance network and the physics validator.
+
+        ``sampler_checkpoint``: the sampler's weights (default: the shipped ones).
 
         ``affordance_rotations``: the segmentation averaged over that many rotations of the cloud
         (``AffordanceSegmenter``'s ``rotations``, the node's default; 1: the bare network).
@@ -374,7 +377,7 @@ class FunctionalBenchmark:
         self.guidance = guidance or UNGUIDED
         self.best_first_candidates, self.batch = best_first_candidates, batch
         self.max_validated = max_validated
-        self.sampler = GraspSampler(device='cpu')
+        self.sampler = GraspSampler(sampler_checkpoint, device='cpu')
         self.hold_sampler = GraspSampler(hold_sampler, device='cpu') if hold_sampler else None
         self.hold_weight = hold_weight
         self.recheck_refined, self.recheck_look_past = recheck_refined, recheck_look_past

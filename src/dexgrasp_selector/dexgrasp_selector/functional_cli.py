@@ -52,6 +52,7 @@ def parse_args(argv=None):
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--workers', type=int, default=2, help='physics worker processes')
     parser.add_argument('--affordance-checkpoint', default=None, help='default: the shipped one')
+    parser.add_argument('--sampler-checkpoint', default=None, help='default: the shipped one')
     parser.add_argument('--affordance-rotations', type=int, default=DEFAULT_ROTATIONS, metavar='K',
                         help='segment each cloud as the mean over K fixed rotations of it, as '
                              f'affordance_node does (default {DEFAULT_ROTATIONS}; 1: the bare network)')
@@ -135,7 +136,8 @@ def main(argv=None) -> int:
                                 hold_part_max_share=args.hold_part_max_share, hold_sampler=args.hold_sampler,
                                 hold_weight=args.hold_weight, affordance_rotations=args.affordance_rotations,
                                 recheck_refined=args.recheck_refined,
-                                recheck_look_past=args.recheck_look_past)
+                                recheck_look_past=args.recheck_look_past,
+                                sampler_checkpoint=args.sampler_checkpoint)
     started = time.time()
     renders = []
     try:
@@ -231,6 +233,7 @@ def write_report(args, rows: list, tasks: dict, renders: list) -> None:
                f'{subset_flag("hands", args.hands, HAND_NAMES)}{subset_flag("views", args.views, VIEWS)}'
                f'{ablation_flags(args.ablation)}{objects_flag(args.objects)}'
                f'{optional_flag("affordance-checkpoint", args.affordance_checkpoint)}'
+               f'{optional_flag("sampler-checkpoint", args.sampler_checkpoint)}'
                f' --affordance-rotations {args.affordance_rotations}'
                f'{optional_flag("against", args.against)}{guidance_flags(args)}'
                f'{hold_sampling_flag(args.hold_sampling, args.hold_part_max_share)}'
