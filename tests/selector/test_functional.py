@@ -93,6 +93,19 @@ def test_paired_comparison_counts_the_cases_that_changed():
     assert paired_comparison(now, now)['full']['now'] == 75.0    # same judge: the current verdicts
 
 
+def test_paired_comparison_counts_clusters_of_cases_that_share_candidates():
+    row = lambda obj, hand, task, ok: {'object': obj, 'hand': hand, 'view': 'full',  # noqa: E731
+                                       'task': task, 'success': {'task': ok}}
+    before = [row('mug', 'allegro', t, False) for t in ('pour', 'drink', 'fill')] + \
+        [row('mug', 'barrett', 'pour', True), row('knife', 'allegro', 'cut', True)]
+    now = [row('mug', 'allegro', t, True) for t in ('pour', 'drink', 'fill')] + \
+        [row('mug', 'barrett', 'pour', False), row('knife', 'allegro', 'cut', True)]
+    entry = paired_comparison(now, before)['full']
+    assert (entry['gained'], entry['lost']) == (3, 1)                   # four cases changed ...
+    assert (entry['clusters'], entry['clusters_better'], entry['clusters_worse']) == (3, 1, 1)   # ... in two
+    assert entry['cluster_p'] == 1.0 and entry['p'] == pytest.approx(0.625)
+
+
 def test_a_held_out_ycb_scan_is_a_benchmark_object():
     cup = real_object('ycb+065-j_cups')
     assert cup.name == 'ycb+065-j_cups' and cup.points.shape == cup.normals.shape

@@ -22,16 +22,22 @@ def test_a_generated_object_is_labelled_as_its_parts():
     assert {task.name for task in afforded_tasks(mug, load_task_table())} >= {'pour', 'hang', 'pick_up'}
 
 
-def test_only_grasps_a_constrained_task_accepts_are_written(tmp_path):
-    from dexgrasp_dataset.dataset import load_dataset, read_index, rebuild_index, write_shard
-    source = tmp_path / 'harvest'
-    shard = next(s for s in read_index(HARVEST)['shards'] if s['file'] == SHARD)
-    config = read_index(HARVEST)['configs'][shard['config_tag']]
+def _one_shard_root(root: Path) -> GraspSet:
+    """Copy the harvest's Allegro shard of generated+mug-0 into a root of its own; return its grasps."""
+    from dexgrasp_dataset.dataset import read_index, rebuild_index, write_shard
+    index = read_index(HARVEST)
+    shard = next(s for s in index['shards'] if s['file'] == SHARD)
     grasps = GraspSet.load(HARVEST / SHARD)
-    write_shard(source, grasps, dict(shard, config=config))
-    rebuild_index(source)
+    write_shard(root, grasps, dict(shard, config=index['configs'][shard['config_tag']]))
+    rebuild_index(root)
+    return grasps
 
-    rows = select_functional(source, tmp_path / 'functional')
+
+def test_only_grasps_a_constrained_task_accepts_are_written(tmp_path):
+    from dexgrasp_dataset.dataset import load_dataset
+    grasps = _one_shard_root(tmp_path / 'harvest')
+
+    rows = select_functional(tmp_path / 'harvest', tmp_path / 'functional')
 
     mug = labelled_generated_object('generated+mug-0')
     tasks = load_task_table()
@@ -44,3 +50,9 @@ def test_only_grasps_a_constrained_task_accepts_are_written(tmp_path):
     assert rows[0]['per_task'] == dict(zip(names, accepted.sum(axis=0).tolist()))
     kept = load_dataset(tmp_path / 'functional', max_penetration_m=None, distinct=False)
     assert len(kept.h) == expected
+
+
+def test_the_kept_tasks_can_be_named(tmp_path):
+    _one_shard_root(tmp_path / 'harvest')
+    rows = select_functional(tmp_path / 'harvest', tmp_path / 'pour', tasks_kept=['pour'])
+    assert rows[0]['functional'] == rows[0]['per_task']['pour']

@@ -634,6 +634,11 @@ def paired_comparison(rows: list, before: list, mode: str = 'task') -> dict:
     rotations, clouds and candidates, so a difference is the change under test (p: two-sided sign test
     on the discordant cases). Against a run from before the facing test, this run's older-judge verdicts
     are compared (one judge on both sides).
+
+    The tasks of one (object, hand, view) share its candidate set, so their verdicts move together when
+    the candidates change (another sampler): ``clusters_better`` / ``clusters_worse`` count the (object,
+    hand) pairs whose success rate over their tasks rose / fell, and ``cluster_p`` is the sign test on
+    those, the honest test for such a change. For a change of the selector alone, ``p`` is the sharper one.
     """
     from scipy.stats import binomtest
     ours = 'success' if same_judge(rows, before) else 'success_old_judge'
@@ -651,8 +656,21 @@ def paired_comparison(rows: list, before: list, mode: str = 'task') -> dict:
         lost = sum(then[k] and not now[k] for k in common)
         out[view] = {'cases': len(common), 'now': 100.0 * np.mean([now[k] for k in common]),
                      'before': 100.0 * np.mean([then[k] for k in common]), 'gained': gained, 'lost': lost,
-                     'p': binomtest(gained, gained + lost).pvalue if gained + lost else 1.0}
+                     'p': binomtest(gained, gained + lost).pvalue if gained + lost else 1.0,
+                     **_cluster_sign_test(common, now, then)}
     return out
+
+
+def _cluster_sign_test(common: list, now: dict, then: dict) -> dict:
+    """Sign test over (object, hand) clusters of cases: how many rose, how many fell (paired_comparison)."""
+    from scipy.stats import binomtest
+    change = {}
+    for key in common:
+        change[key[:2]] = change.get(key[:2], 0) + int(now[key]) - int(then[key])
+    better = sum(delta > 0 for delta in change.values())
+    worse = sum(delta < 0 for delta in change.values())
+    return {'clusters': len(change), 'clusters_better': better, 'clusters_worse': worse,
+            'cluster_p': binomtest(better, better + worse).pvalue if better + worse else 1.0}
 
 
 def random_rotation(seed: int) -> np.ndarray:

@@ -306,11 +306,17 @@ def paired_lines(rows: list, before: list, folder: Path) -> list:
     judged = '' if same_judge(rows, before) else \
         '; that run predates the facing test, so both sides are judged by the old judge'
     lines = ['', f'## Against `{folder}` (task rule, the same cases{judged})', '',
-             '| view | cases | this run | that run | succeed only here | only there | sign test p |',
-             '|---|---:|---:|---:|---:|---:|---:|']
+             '| view | cases | this run | that run | succeed only here | only there | sign test p '
+             '| (object, hand) better / worse | their sign test p |',
+             '|---|---:|---:|---:|---:|---:|---:|---:|---:|']
     for view, entry in paired_comparison(rows, before).items():
         lines.append(f'| {view} | {entry["cases"]} | {entry["now"]:.1f} | {entry["before"]:.1f} | '
-                     f'{entry["gained"]} | {entry["lost"]} | {entry["p"]:.3f} |')
+                     f'{entry["gained"]} | {entry["lost"]} | {entry["p"]:.3f} | '
+                     f'{entry["clusters_better"]} / {entry["clusters_worse"]} of {entry["clusters"]} | '
+                     f'{entry["cluster_p"]:.3f} |')
+    lines += ['', 'The tasks of one (object, hand, view) share its candidates: for a change of the '
+              'candidates (another sampler) the (object, hand) sign test is the honest one; the case test '
+              'treats correlated cases as independent.']
     return lines
 
 

@@ -52,11 +52,12 @@ def functional_tasks(obj: LabelledObject, hands: PosedHands, tasks: dict) -> np.
         if afforded else np.zeros((len(valid), 0), dtype=bool)
 
 
-def select_functional(source: Path, out: Path, progress=None) -> list:
+def select_functional(source: Path, out: Path, progress=None, tasks_kept=None) -> list:
     """Write the functional grasps of every generated-object shard of ``source`` under ``out``.
 
-    Returns one summary row per shard: hand, object, grasps, functional grasps, and per afforded task the
-    number it accepts.
+    ``tasks_kept``: the tasks whose acceptance keeps a grasp (default: every task but
+    ``UNCONSTRAINED_TASKS``). Returns one summary row per shard: hand, object, grasps, functional grasps,
+    and per afforded task the number it accepts.
     """
     from dexgrasp_dataset.dataset import read_index, rebuild_index, write_shard
     tasks = load_task_table()
@@ -72,7 +73,8 @@ def select_functional(source: Path, out: Path, progress=None) -> list:
         accepted = functional_tasks(obj, posed_hands(model, grasps), tasks) if len(grasps) else \
             np.zeros((0, 0), dtype=bool)
         afforded = [task.name for task in afforded_tasks(obj, tasks)]
-        constrained = np.array([name not in UNCONSTRAINED_TASKS for name in afforded], dtype=bool)
+        constrained = np.array([name in tasks_kept if tasks_kept else name not in UNCONSTRAINED_TASKS
+                                for name in afforded], dtype=bool)
         keep = accepted[:, constrained].any(axis=1) if accepted.size else np.zeros(len(grasps), dtype=bool)
         metadata = dict(shard, n_valid=int(keep.sum()), source_root=str(source),
                         selection='functional for an afforded task (select_functional_grasps)',
@@ -87,7 +89,7 @@ def select_functional(source: Path, out: Path, progress=None) -> list:
     return rows
 
 
-def summary_table(rows: list) -> str:
+def summary_table(rows: list, tasks_kept=None) -> str:
     """Markdown: functional grasps per task over every shard (how often a harvested grasp fits a task)."""
     per_task = {}
     for row in rows:
@@ -99,8 +101,9 @@ def summary_table(rows: list) -> str:
         lines.append(f'| {task} | {seen} | {accepted} | {100 * accepted / max(seen, 1):.1f} |')
     total = sum(r['grasps'] for r in rows)
     kept = sum(r['functional'] for r in rows)
-    lines.append(f'| **kept: any task but {", ".join(UNCONSTRAINED_TASKS)}** | {total} | {kept} | '
-                 f'{100 * kept / max(total, 1):.1f} |')
+    kept_by = (f'one of {", ".join(tasks_kept)}' if tasks_kept
+               else f'any task but {", ".join(UNCONSTRAINED_TASKS)}')
+    lines.append(f'| **kept: {kept_by}** | {total} | {kept} | {100 * kept / max(total, 1):.1f} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -111,11 +114,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='select_functional_grasps', description=__doc__.split('\n')[0])
     parser.add_argument('--from', dest='source', type=Path, required=True, help='a harvest root')
     parser.add_argument('--out', type=Path, required=True, help='the root to write')
+    parser.add_argument('--tasks', nargs='+', default=None,
+                        help='keep the grasps these tasks accept (default: every task but '
+                             f'{", ".join(UNCONSTRAINED_TASKS)})')
     args = parser.parse_args(argv)
+    unknown = set(args.tasks or ()) - set(load_task_table())
+    if unknown:
+        parser.error(f'unknown tasks {sorted(unknown)}; known: {sorted(load_task_table())}')
     bar = tqdm(unit='shard')
-    rows = select_functional(args.source, args.out, lambda row: bar.update(1))
+    rows = select_functional(args.source, args.out, lambda row: bar.update(1), args.tasks)
     bar.close()
-    table = summary_table(rows)
+    table = summary_table(rows, args.tasks)
     (args.out / 'report.md').write_text(f'# select_functional_grasps {" ".join(argv or sys.argv[1:])}\n\n'
                                         f'{table}')
     print(table)
