@@ -41,6 +41,7 @@ import trimesh
 
 from dexgrasp_affordance.data.procedural import make_object
 from dexgrasp_affordance.data.real import face_normals_at, load_real, qualified_name, sample_real
+from dexgrasp_affordance.data.shapes import labelled_union
 from dexgrasp_affordance.data.views import partial_view_from
 from dexgrasp_affordance.labels import SEEN_LABELS
 from dexgrasp_affordance.segmenter import AffordanceSegmenter, DEFAULT_ROTATIONS, TaskSegmentation
@@ -95,10 +96,7 @@ class LabelledObject:
 def procedural_object(family: str, index: int, seed: int = 0) -> LabelledObject:
     """Held-out procedural object ``index`` of ``family`` (the evaluation split's generator)."""
     rng = np.random.default_rng([seed, 1, 5000 + index, PROCEDURAL_FAMILIES.index(family)])
-    parts = make_object(family, rng)
-    mesh = trimesh.util.concatenate([part for part, _ in parts])
-    face_labels = np.concatenate([np.full(len(part.faces), SEEN_LABELS.index(label))
-                                  for part, label in parts])
+    mesh, face_labels = labelled_union(make_object(family, rng), SEEN_LABELS)
     points, faces = trimesh.sample.sample_surface(mesh, DENSE_POINTS, seed=rng)
     centre = points.mean(axis=0)
     mesh.apply_translation(-centre)
@@ -183,6 +181,13 @@ class PosedHands:
     def stack(hands: list) -> 'PosedHands':
         """Join single hands (each with M points) into one set."""
         return PosedHands(np.stack([h.points for h in hands]), np.stack([h.normals for h in hands]))
+
+
+def posed_hands(model: HandModel, grasps: GraspSet) -> PosedHands:
+    """Return the surface clouds (K, M, 3) with normals of ``grasps`` posed on ``model``."""
+    with torch.no_grad():
+        cloud = model.surface_cloud(model.config_from_grasp_set(grasps))
+    return PosedHands(cloud.points.numpy(), cloud.normals.numpy())
 
 
 def judge(obj: LabelledObject, task: Task, hands: PosedHands, valid: np.ndarray, facing: bool = True) -> list:
@@ -397,10 +402,7 @@ class FunctionalBenchmark:
         key = (hand, points)
         if key not in self._hands:
             self._hands[key] = HandModel(hand, n_surface_points=points)
-        model = self._hands[key]
-        with torch.no_grad():
-            cloud = model.surface_cloud(model.config_from_grasp_set(grasps))
-        return PosedHands(cloud.points.numpy(), cloud.normals.numpy())
+        return posed_hands(self._hands[key], grasps)
 
     def run_case(self, obj: LabelledObject, hand: str, view: str, case_seed: int) -> list:
         """Every afforded task of one (object, hand, view) on one set of candidates."""

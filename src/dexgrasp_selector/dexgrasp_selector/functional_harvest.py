@@ -19,7 +19,8 @@ from dexgrasp_hands.grasp_set import GraspSet
 from dexgrasp_hands.hand_model import HandModel
 from dexgrasp_hands.objects import generated_face_labels, load_object
 
-from .functional import afforded_tasks, DENSE_POINTS, judge, JUDGE_HAND_POINTS, LabelledObject, PosedHands
+from .functional import afforded_tasks, DENSE_POINTS, judge, JUDGE_HAND_POINTS, LabelledObject, \
+    posed_hands, PosedHands
 
 # Tasks that accept any firm grasp say nothing about where to hold: a grasp they alone accept is not kept.
 UNCONSTRAINED_TASKS = ('pick_up',)
@@ -34,14 +35,6 @@ def labelled_generated_object(name: str, seed: int = 0) -> LabelledObject:
     points, faces = trimesh.sample.sample_surface(mesh, DENSE_POINTS, seed=np.random.default_rng([seed, 25]))
     return LabelledObject(name, mesh, points.astype(np.float32), labels[faces].astype(np.int64),
                           mesh.face_normals[faces].astype(np.float32))
-
-
-def posed_hands(model: HandModel, grasps: GraspSet) -> PosedHands:
-    """Return the judge's hand surface clouds of ``grasps``."""
-    import torch
-    with torch.no_grad():
-        cloud = model.surface_cloud(model.config_from_grasp_set(grasps))
-    return PosedHands(cloud.points.numpy(), cloud.normals.numpy())
 
 
 def functional_tasks(obj: LabelledObject, hands: PosedHands, tasks: dict) -> np.ndarray:

@@ -16,10 +16,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from ..labels import SEEN_LABELS
 from .procedural import FAMILIES, make_object
+from .shapes import labelled_union
 
 GRASP_OBJECT_STREAM = 3030            # the seed sequence's first word: no other split draws from it
 # Families a hand can hold; furniture, doors and laptops are left out.
@@ -32,10 +32,7 @@ SCALE_RANGE = (0.85, 1.15)            # on top of each family's own randomized d
 def grasp_object(family: str, index: int) -> tuple:
     """Return (mesh, face labels) of training instance ``index`` of ``family``, scaled about its middle."""
     rng = np.random.default_rng([GRASP_OBJECT_STREAM, list(FAMILIES).index(family), index])
-    parts = make_object(family, rng)
-    mesh = trimesh.util.concatenate([part for part, _ in parts])
-    labels = np.concatenate([np.full(len(part.faces), SEEN_LABELS.index(label), np.uint8)
-                             for part, label in parts])
+    mesh, labels = labelled_union(make_object(family, rng), SEEN_LABELS)
     mesh.apply_translation(-mesh.bounds.mean(axis=0))
     mesh.apply_scale(rng.uniform(*SCALE_RANGE))
     return mesh, labels
@@ -55,7 +52,7 @@ def write_grasp_objects(out: Path, families=GRASP_FAMILIES, per_family: int = 3)
             mesh, labels = grasp_object(family, index)
             stem = f'{family}-{index}'
             mesh.export(out / f'{stem}.ply', encoding='binary')
-            np.save(out / f'{stem}.labels.npy', labels)
+            np.save(out / f'{stem}.labels.npy', labels.astype(np.uint8))
             names.append(object_name(family, index))
     index = {'command': f'make_grasp_objects --per-family {per_family}', 'stream': GRASP_OBJECT_STREAM,
              'scale_range': SCALE_RANGE, 'labels': list(SEEN_LABELS), 'objects': names}

@@ -94,11 +94,15 @@ def prism(outline_xy, thickness: float, label: str, z_center: float = 0.0) -> Pa
     return mesh, label
 
 
+def labelled_union(parts, labels) -> tuple:
+    """Return (one mesh of all parts, the label index of each of its faces, into ``labels``)."""
+    label_index = {name: i for i, name in enumerate(labels)}
+    face_label = np.concatenate([np.full(len(mesh.faces), label_index[label]) for mesh, label in parts])
+    return trimesh.util.concatenate([mesh for mesh, _ in parts]), face_label
+
+
 def sample_parts(parts, count: int, rng: np.random.Generator, labels) -> tuple:
     """Area-uniform surface sample of the union of parts: (count, 3) points and label indices."""
-    label_index = {name: i for i, name in enumerate(labels)}
-    meshes = [mesh for mesh, _ in parts]
-    face_label = np.concatenate([np.full(len(mesh.faces), label_index[label]) for mesh, label in parts])
-    union = trimesh.util.concatenate(meshes)
+    union, face_label = labelled_union(parts, labels)
     points, faces = trimesh.sample.sample_surface(union, count, seed=rng)
     return points.astype(np.float32), face_label[faces].astype(np.int64)
